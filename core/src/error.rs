@@ -1,0 +1,133 @@
+//! Small `Copy` error types. Details that need a heap (a backend's message) stay with the
+//! runner that produced them; the core only carries what a control loop can act on.
+
+use core::fmt;
+
+/// Which caller-provided buffer or input a size error is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    /// U-Net input arena, `[1, 7, H, W]`.
+    UnetInput,
+    /// U-Net output arena, `[1, 2, H, W]`.
+    UnetOutput,
+    /// ViT-T input arena, `[1, 8, H, W]`.
+    VitInput,
+    /// A camera frame, `H × W × 3` bytes.
+    Frame,
+    /// A pixel-motion field, `[2, H, W]`.
+    Flow,
+    /// The sentence embedding.
+    Text,
+    /// A diffusion sample.
+    Sample,
+}
+
+/// Which stage produced a non-finite value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// A value handed in by the caller (previous motion, text embedding).
+    Input,
+    /// The denoiser's output.
+    Denoiser,
+    /// The action head's output.
+    ActionHead,
+}
+
+/// A model runner failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelError {
+    /// The backend (e.g. tract) returned an error; the runner keeps its message.
+    Backend,
+    /// The runner was handed a buffer whose length does not match its fixed shape.
+    Shape {
+        /// Elements the runner was built for.
+        expected: usize,
+        /// Elements it got.
+        got: usize,
+    },
+    /// The backend produced NaN or ±Inf.
+    NonFinite,
+}
+
+/// Everything the core can refuse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Error {
+    /// A buffer or input has the wrong number of elements.
+    Length {
+        /// Which one.
+        slot: Slot,
+        /// Elements required by the shape fixed at construction.
+        expected: usize,
+        /// Elements handed in.
+        got: usize,
+    },
+    /// A configuration value is out of range; the message names the field.
+    Config(&'static str),
+    /// A NaN or ±Inf appeared.
+    NonFinite(Stage),
+    /// A model runner failed.
+    Model(ModelError),
+}
+
+impl From<ModelError> for Error {
+    fn from(e: ModelError) -> Self {
+        Error::Model(e)
+    }
+}
+
+impl fmt::Display for Slot {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Slot::UnetInput => "U-Net input buffer",
+            Slot::UnetOutput => "U-Net output buffer",
+            Slot::VitInput => "ViT-T input buffer",
+            Slot::Frame => "camera frame",
+            Slot::Flow => "pixel-motion field",
+            Slot::Text => "text embedding",
+            Slot::Sample => "diffusion sample",
+        })
+    }
+}
+
+impl fmt::Display for Stage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Stage::Input => "input",
+            Stage::Denoiser => "denoiser output",
+            Stage::ActionHead => "action head output",
+        })
+    }
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ModelError::Backend => f.write_str("model backend failed"),
+            ModelError::Shape { expected, got } => {
+                write!(f, "model got {got} elements, built for {expected}")
+            }
+            ModelError::NonFinite => f.write_str("model produced NaN or Inf"),
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Length { slot, expected, got } => {
+                write!(f, "{slot}: expected {expected} elements, got {got}")
+            }
+            Error::Config(what) => write!(f, "invalid configuration: {what}"),
+            Error::NonFinite(stage) => write!(f, "NaN or Inf in {stage}"),
+            Error::Model(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for ModelError {}
+impl core::error::Error for Error {}
+
+/// Returns `Ok` when `got == expected`, else the matching [`Error::Length`].
+pub(crate) fn check_len(slot: Slot, expected: usize, got: usize) -> Result<(), Error> {
+    if got == expected { Ok(()) } else { Err(Error::Length { slot, expected, got }) }
+}

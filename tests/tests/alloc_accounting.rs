@@ -1,0 +1,100 @@
+//! Heap allocations per call, counted by a global allocator.
+//!
+//! - The core's own code (sampler, System 2 loop, System 1 input assembly) must make **zero**
+//!   allocations after init: asserted with allocation-free mock models.
+//! - tract's share per U-Net / ViT-T call is measured and printed (not asserted: it is the
+//!   backend's, reported in ARCHITECTURE.md). Rerun:
+//!   `cargo test -p ltm-tests --test alloc_accounting -- --nocapture`
+
+use half::f16;
+use ltm_core::config::{ACTION_DIM, ImageShape, PROFILE_64, PROFILE_128, TEXT_EMBED_DIM};
+use ltm_core::ddim::DdimConfig;
+use ltm_core::model::{ActionHead, Denoiser};
+use ltm_core::system1::LearnedSystem1;
+use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::tract_rt::{TractUnet, TractVit};
+use ltm_core::{ModelError, config};
+use ltm_tests::{ClosedFormDenoiser, CountingAlloc, count_allocs, repo, synthetic_frame};
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+#[derive(Debug)]
+struct ConstHead(ImageShape);
+
+impl ActionHead for ConstHead {
+    fn shape(&self) -> ImageShape {
+        self.0
+    }
+    fn act(&mut self, input: &[f16], out: &mut [f32; ACTION_DIM]) -> Result<(), ModelError> {
+        let s: f32 = input.iter().take(64).map(|v| v.to_f32()).sum();
+        *out = [s * 0.01, -0.2, 0.3, 2.0];
+        Ok(())
+    }
+}
+
+#[test]
+fn counter_sees_allocations() {
+    let (_, n, bytes) = count_allocs(|| std::hint::black_box(vec![0u8; 1000]));
+    assert!(n >= 1 && bytes >= 1000);
+}
+
+#[test]
+fn core_control_step_allocates_nothing_after_init() {
+    for shape in [PROFILE_64, PROFILE_128] {
+        // init: buffers, sampler, runners
+        let (n_in, n_out) = System2Buffers::lens(shape);
+        let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
+        let den = ClosedFormDenoiser { shape, calls: 0, nan_at: None };
+        let mut s2 =
+            System2::new(den, DdimConfig::default(), System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let mut vit_in = vec![f16::ZERO; config::vit_input_len(shape)];
+        let mut s1 = LearnedSystem1::new(ConstHead(shape), &mut vit_in).unwrap();
+        let frame0 = synthetic_frame(shape.height, shape.width, 0);
+        let frame1 = synthetic_frame(shape.height, shape.width, 2);
+        let text = vec![f16::from_f32(0.01); TEXT_EMBED_DIM];
+        let (mut flow, prev) = (vec![f16::ZERO; n_out], vec![f16::from_f32(0.5); n_out]);
+
+        // steady state: a System-2 forecast (25 DDIM steps) and ten System-1 steps
+        let (r, n, bytes) = count_allocs(|| -> Result<[f32; 4], ltm_core::Error> {
+            s2.forecast(&frame0, None, &text, 5, &mut flow)?;
+            s2.forecast(&frame1, Some(&prev), &text, 6, &mut flow)?;
+            let mut last = [0.0; 4];
+            for _ in 0..10 {
+                last = s1.act(&flow, &frame0, &frame1)?;
+            }
+            Ok(last)
+        });
+        let a = r.unwrap();
+        assert_eq!((n, bytes), (0, 0), "{shape:?}: core allocated {n} times ({bytes} bytes)");
+        assert_eq!(a[3], 1.0, "actions are clamped to [-1, 1]");
+    }
+}
+
+fn measure<R>(label: &str, calls: u64, mut f: impl FnMut() -> R) -> (u64, u64) {
+    f(); // warm-up: first call may size tract's scratch
+    let (_, n, bytes) = count_allocs(|| {
+        for _ in 0..calls {
+            std::hint::black_box(f());
+        }
+    });
+    let (n, bytes) = (n / calls, bytes / calls);
+    println!("{label}: {n} allocations, {bytes} bytes per call (steady state, mean of {calls})");
+    (n, bytes)
+}
+
+#[test]
+fn tract_allocations_per_call_are_measured() {
+    let shape = PROFILE_64;
+    let mut unet = TractUnet::load(repo().join("models/probe/unet64.onnx"), shape).unwrap();
+    let input = vec![f16::from_f32(0.1); config::unet_input_len(shape)];
+    let text = vec![f16::ZERO; TEXT_EMBED_DIM];
+    let mut out = vec![f16::ZERO; config::flow_len(shape)];
+    let (n, _) = measure("U-Net 64 (tract)", 3, || unet.denoise(&input, 500, &text, &mut out).unwrap());
+    assert!(n > 0, "tract allocates per call today; if this fails, update ARCHITECTURE.md");
+
+    let mut vit = TractVit::load(repo().join("models/probe/vit64.onnx"), shape).unwrap();
+    let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
+    let mut a = [0.0f32; ACTION_DIM];
+    measure("ViT-T 64 (tract)", 5, || vit.act(&obs, &mut a).unwrap());
+}
