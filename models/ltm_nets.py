@@ -3,7 +3,8 @@ exporter and the training scripts.
 
 System 2: diffusers' UNet2DConditionModel (what the official LangToMo code uses), scaled down
 from block channels 128..512 / 118M params to three levels of 32/64/96 channels (3.1M params) so that it
-trains on two CPU cores. Inputs follow `ltm_contract`: sample [1,7,H,W], timestep [1],
+trains on two CPU cores; attention (self + cross to the sentence) only at 16x16 and in the
+middle block, where 256 tokens keep it cheap (at 32x32 it cost 3/4 of the runtime). Inputs follow `ltm_contract`: sample [1,7,H,W], timestep [1],
 text [1,1,384] -> out [1,2,H,W].
 
 System 1: a ViT-Tiny-style encoder (patch 8, width 192, 6 layers, 3 heads) over
@@ -24,8 +25,8 @@ def make_unet(sample_size: int = C.PROFILE_64):
         out_channels=C.UNET_OUT_CHANNELS,
         block_out_channels=(32, 64, 96),
         layers_per_block=1,
-        down_block_types=("DownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D"),
-        up_block_types=("CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "UpBlock2D"),
+        down_block_types=("DownBlock2D", "DownBlock2D", "CrossAttnDownBlock2D"),
+        up_block_types=("CrossAttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
         cross_attention_dim=C.TEXT_EMBED_DIM,
         attention_head_dim=8,
         norm_num_groups=8,

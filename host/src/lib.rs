@@ -1,5 +1,6 @@
 //! The std host around `ltm-core`: file formats, visualisation, command-line workflows.
 //! Everything here may allocate and do I/O; nothing here is linked into firmware.
 
+pub mod cli;
 pub mod npy;
 pub mod viz;

@@ -1,1 +1,26 @@
-fn main() {}
+//! `host`: the LangToMo command line. Subcommands live in their own modules under
+//! `ltm_host::cli`; this file only parses and dispatches.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use ltm_host::cli;
+
+#[derive(Parser, Debug)]
+#[command(name = "host", version, about = "LangToMo host: System 2 forecasts, simulation, evaluation")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Forecast pixel motion for one frame with a System-2 U-Net and write a picture of it.
+    Forecast(cli::forecast::Args),
+    /// Dense optical flow between two frames (core estimator): picture, or batch .npy mode.
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Forecast(a) => cli::forecast::run(a),
+    }
+}

@@ -1,0 +1,85 @@
+//! Latency of the System-2 / System-1 workloads on the probe models (UNTRAINED; the
+//! architecture and sizes are the real ones, so the timings are too).
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use half::f16;
+use ltm_benches::{frame, repo};
+use ltm_core::config::{self, ACTION_DIM, PROFILE_64, TEXT_EMBED_DIM};
+use ltm_core::ddim::{Ddim, DdimConfig};
+use ltm_core::model::{ActionHead, Denoiser};
+use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::tract_rt::{TractUnet, TractVit};
+
+fn ddim_schedule(c: &mut Criterion) {
+    let mut g = c.benchmark_group("ddim_schedule");
+    for steps in [4usize, 25] {
+        g.throughput(Throughput::Elements(steps as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(steps), &steps, |b, &steps| {
+            b.iter(|| Ddim::new(black_box(DdimConfig { steps, ..Default::default() })))
+        });
+    }
+    g.finish();
+}
+
+fn unet_denoise_step_64(c: &mut Criterion) {
+    let shape = PROFILE_64;
+    let mut unet = match TractUnet::load(repo().join("models/probe/unet64.onnx"), shape) {
+        Ok(u) => u,
+        Err(e) => panic!("{e}"),
+    };
+    let input = vec![f16::from_f32(0.1); config::unet_input_len(shape)];
+    let text = vec![f16::ZERO; TEXT_EMBED_DIM];
+    let mut out = vec![f16::ZERO; config::flow_len(shape)];
+    let mut g = c.benchmark_group("unet_denoise_step_64");
+    g.throughput(Throughput::Elements(shape.pixels() as u64));
+    g.sample_size(20).measurement_time(Duration::from_secs(4));
+    g.bench_function("tract_f32", |b| b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out)));
+    g.finish();
+}
+
+fn system2_forecast_64(c: &mut Criterion) {
+    let shape = PROFILE_64;
+    let f = frame(shape.height, shape.width);
+    let text = vec![f16::ZERO; TEXT_EMBED_DIM];
+    let mut g = c.benchmark_group("system2_forecast_64");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    for steps in [1usize, 4, 25] {
+        let unet = match TractUnet::load(repo().join("models/probe/unet64.onnx"), shape) {
+            Ok(u) => u,
+            Err(e) => panic!("{e}"),
+        };
+        let (n_in, n_out) = System2Buffers::lens(shape);
+        let (mut a, mut bb) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
+        let cfg = DdimConfig { steps, ..Default::default() };
+        let Ok(mut s2) = System2::new(unet, cfg, System2Buffers { unet_in: &mut a, unet_out: &mut bb }) else {
+            panic!("system2 init")
+        };
+        let mut flow = vec![f16::ZERO; n_out];
+        // one forecast = one flow field of H·W pixels
+        g.throughput(Throughput::Elements(shape.pixels() as u64));
+        g.bench_with_input(BenchmarkId::new("steps", steps), &steps, |b, _| {
+            b.iter(|| s2.forecast(black_box(&f), None, &text, 0, &mut flow))
+        });
+    }
+    g.finish();
+}
+
+fn vit_t_action_64(c: &mut Criterion) {
+    let shape = PROFILE_64;
+    let mut vit = match TractVit::load(repo().join("models/probe/vit64.onnx"), shape) {
+        Ok(v) => v,
+        Err(e) => panic!("{e}"),
+    };
+    let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
+    let mut a = [0.0f32; ACTION_DIM];
+    let mut g = c.benchmark_group("vit_t_action_64");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("tract_f32", |b| b.iter(|| vit.act(black_box(&obs), &mut a)));
+    g.finish();
+}
+
+criterion_group!(benches, ddim_schedule, unet_denoise_step_64, system2_forecast_64, vit_t_action_64);
+criterion_main!(benches);
