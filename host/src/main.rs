@@ -16,7 +16,6 @@ struct Cli {
 enum Cmd {
     /// Forecast pixel motion for one frame with a System-2 U-Net and write a picture of it.
     Forecast(cli::forecast::Args),
-    /// Dense optical flow between two frames (core estimator): picture, or batch .npy mode.
 }
 
 fn main() -> Result<()> {
