@@ -19,6 +19,7 @@ impl<T: Copy, const N: usize> StaticBuf<T, N> {
     }
 
     /// The buffer, the first time; `None` afterwards.
+    #[allow(clippy::mut_from_ref)] // the `taken` flag makes this the only `&mut`, ever
     pub fn take(&'static self) -> Option<&'static mut [T]> {
         if self.taken.swap(true, Ordering::AcqRel) {
             return None;
