@@ -11,7 +11,7 @@ use ltm_core::config::{self, ACTION_DIM, PROFILE_64, TEXT_EMBED_DIM};
 use ltm_core::ddim::{Ddim, DdimConfig};
 use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::system2::{System2, System2Buffers};
-use ltm_core::tract_rt::{TractUnet, TractVit};
+use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 
 fn ddim_schedule(c: &mut Criterion) {
     let mut g = c.benchmark_group("ddim_schedule");
@@ -26,17 +26,22 @@ fn ddim_schedule(c: &mut Criterion) {
 
 fn unet_denoise_step_64(c: &mut Criterion) {
     let shape = PROFILE_64;
-    let mut unet = match TractUnet::load(repo().join("models/probe/unet64.onnx"), shape) {
-        Ok(u) => u,
-        Err(e) => panic!("{e}"),
-    };
     let input = vec![f16::from_f32(0.1); config::unet_input_len(shape)];
     let text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let mut out = vec![f16::ZERO; config::flow_len(shape)];
     let mut g = c.benchmark_group("unet_denoise_step_64");
     g.throughput(Throughput::Elements(shape.pixels() as u64));
     g.sample_size(20).measurement_time(Duration::from_secs(4));
-    g.bench_function("tract_f32", |b| b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out)));
+    for threads in [1usize, 2] {
+        let mut unet =
+            match TractUnet::load_with(repo().join("models/probe/unet64.onnx"), shape, &RunnerOptions { threads }) {
+                Ok(u) => u,
+                Err(e) => panic!("{e}"),
+            };
+        g.bench_function(BenchmarkId::new("tract_f32_threads", threads), |b| {
+            b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out))
+        });
+    }
     g.finish();
 }
 

@@ -20,6 +20,33 @@ use crate::config::{self, ACTION_DIM, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS, u
 use crate::error::ModelError;
 use crate::model::{ActionHead, Denoiser};
 
+/// How a runner executes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunnerOptions {
+    /// Threads for tract's matrix products; > 1 needs the `tract-threads` feature.
+    /// Results are the same for any thread count (tract splits output tiles, not sums).
+    pub threads: usize,
+}
+
+impl Default for RunnerOptions {
+    fn default() -> Self {
+        RunnerOptions { threads: 1 }
+    }
+}
+
+fn run_options(opts: &RunnerOptions) -> Result<RunOptions, String> {
+    match opts.threads {
+        0 => Err("threads must be at least 1".into()),
+        1 => Ok(RunOptions::default()),
+        #[cfg(feature = "tract-threads")]
+        n => {
+            Ok(RunOptions { executor: Some(tract_linalg::multithread::Executor::multithread(n)), ..Default::default() })
+        }
+        #[cfg(not(feature = "tract-threads"))]
+        n => Err(format!("{n} threads need ltm-core's `tract-threads` feature")),
+    }
+}
+
 /// Why a model file could not be turned into a runner.
 #[derive(Debug)]
 pub struct LoadError {
@@ -58,8 +85,14 @@ impl fmt::Debug for Session {
 impl Session {
     /// Loads `path`, pinning the inputs named in `facts` (name, datum type, shape) and
     /// checking that the single output has `out_shape`.
-    fn load(path: &Path, facts: &[(&str, DatumType, &[usize])], out_shape: &[usize]) -> Result<Self, LoadError> {
+    fn load(
+        path: &Path,
+        facts: &[(&str, DatumType, &[usize])],
+        out_shape: &[usize],
+        opts: &RunnerOptions,
+    ) -> Result<Self, LoadError> {
         let err = |reason: String| LoadError { path: path.to_path_buf(), reason };
+        let run_opts = run_options(opts).map_err(err)?;
         let mut model = tract_onnx::onnx()
             .with_ignore_value_info(true)
             .model_for_path(path)
@@ -101,7 +134,7 @@ impl Session {
         if got_shape.as_deref() != Some(out_shape) || got.datum_type != f32::datum_type() {
             return Err(err(format!("output is {got:?}, expected f32 {out_shape:?}")));
         }
-        let plan = typed.into_runnable().map_err(|e| err(format!("{e:#}")))?;
+        let plan = typed.into_runnable_with_options(&run_opts).map_err(|e| err(format!("{e:#}")))?;
         let state = plan.spawn().map_err(|e| err(format!("{e:#}")))?;
         Ok(Session { state, inputs, names, out_shape: out_shape.to_vec(), last_error: None })
     }
@@ -178,8 +211,13 @@ pub struct TractUnet {
 }
 
 impl TractUnet {
-    /// Loads a U-Net that follows the contract in [`crate::config`] at `shape`.
+    /// Loads a U-Net that follows the contract in [`crate::config`] at `shape`, single-threaded.
     pub fn load(path: impl AsRef<Path>, shape: ImageShape) -> Result<Self, LoadError> {
+        Self::load_with(path, shape, &RunnerOptions::default())
+    }
+
+    /// [`TractUnet::load`] with explicit options.
+    pub fn load_with(path: impl AsRef<Path>, shape: ImageShape, opts: &RunnerOptions) -> Result<Self, LoadError> {
         let path = path.as_ref();
         let (h, w) = (shape.height, shape.width);
         let sample = [1, config::UNET_IN_CHANNELS, h, w];
@@ -189,7 +227,7 @@ impl TractUnet {
             (unet_io::TIMESTEP, f32::datum_type(), &[1]),
             (unet_io::TEXT, f32::datum_type(), &text),
         ];
-        let session = Session::load(path, &facts, &[1, config::UNET_OUT_CHANNELS, h, w])?;
+        let session = Session::load(path, &facts, &[1, config::UNET_OUT_CHANNELS, h, w], opts)?;
         let order = session.positions([unet_io::SAMPLE, unet_io::TIMESTEP, unet_io::TEXT]);
         Ok(TractUnet { shape, session, order })
     }
@@ -238,11 +276,16 @@ pub struct TractVit {
 }
 
 impl TractVit {
-    /// Loads a ViT-T that follows the contract in [`crate::config`] at `shape`.
+    /// Loads a ViT-T that follows the contract in [`crate::config`] at `shape`, single-threaded.
     pub fn load(path: impl AsRef<Path>, shape: ImageShape) -> Result<Self, LoadError> {
+        Self::load_with(path, shape, &RunnerOptions::default())
+    }
+
+    /// [`TractVit::load`] with explicit options.
+    pub fn load_with(path: impl AsRef<Path>, shape: ImageShape, opts: &RunnerOptions) -> Result<Self, LoadError> {
         let path = path.as_ref();
         let obs = [1, config::VIT_IN_CHANNELS, shape.height, shape.width];
-        let session = Session::load(path, &[(vit_io::INPUT, f32::datum_type(), &obs)], &[1, ACTION_DIM])?;
+        let session = Session::load(path, &[(vit_io::INPUT, f32::datum_type(), &obs)], &[1, ACTION_DIM], opts)?;
         Ok(TractVit { shape, session })
     }
 

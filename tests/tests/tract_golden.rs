@@ -11,7 +11,7 @@ use ltm_core::ddim::DdimConfig;
 use ltm_core::error::{Error, Stage};
 use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::system2::{System2, System2Buffers};
-use ltm_core::tract_rt::{TractUnet, TractVit};
+use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 use ltm_core::{ModelError, config};
 use ltm_host::npy;
 use ltm_tests::{max_abs_diff, repo, synthetic_frame, to_f16};
@@ -145,4 +145,20 @@ fn nan_from_the_model_is_caught() {
     let r = s2.forecast(&synthetic_frame(64, 64, 0), None, &vec![f16::ZERO; TEXT_EMBED_DIM], 0, &mut flow);
     assert_eq!(r, Err(Error::NonFinite(Stage::Denoiser)));
     assert_eq!(s2.denoiser().calls, 3);
+}
+
+#[test]
+fn two_threads_give_the_same_bits_as_one() {
+    let sample = to_f16(&arr("unet64_golden_sample.npy"));
+    let text = to_f16(&arr("unet64_golden_text.npy"));
+    let mut outs = Vec::new();
+    for threads in [1, 2] {
+        let mut unet = TractUnet::load_with(probe("unet64.onnx"), PROFILE_64, &RunnerOptions { threads }).unwrap();
+        let mut out = vec![f16::ZERO; config::flow_len(PROFILE_64)];
+        unet.denoise(&sample, 500, &text, &mut out).unwrap();
+        outs.push(out);
+    }
+    assert_eq!(outs[0], outs[1]);
+    let e = TractUnet::load_with(probe("unet64.onnx"), PROFILE_64, &RunnerOptions { threads: 0 }).unwrap_err();
+    assert!(e.to_string().contains("threads"), "{e}");
 }

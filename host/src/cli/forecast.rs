@@ -8,7 +8,7 @@ use half::f16;
 use ltm_core::config::{self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS};
 use ltm_core::ddim::{DdimConfig, Prediction};
 use ltm_core::system2::{System2, System2Buffers};
-use ltm_core::tract_rt::TractUnet;
+use ltm_core::tract_rt::{RunnerOptions, TractUnet};
 
 use crate::{npy, viz};
 
@@ -33,6 +33,9 @@ pub struct Args {
     /// The model predicts v instead of ε.
     #[arg(long)]
     pub v_prediction: bool,
+    /// Threads for tract's matrix products.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
     /// Noise seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -92,7 +95,7 @@ pub fn run(a: Args) -> Result<()> {
     };
 
     let t0 = Instant::now();
-    let unet = TractUnet::load(&a.unet, shape)?;
+    let unet = TractUnet::load_with(&a.unet, shape, &RunnerOptions { threads: a.threads })?;
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
     let (n_in, n_out) = System2Buffers::lens(shape);
     let (mut unet_in, mut unet_out) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
