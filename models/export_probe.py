@@ -28,14 +28,14 @@ def export(model, args, names, out_name, path):
     onnx.checker.check_model(onnx.load(str(path)))
 
 
-def golden(path, feeds, prefix):
+def golden(path, feeds, prefix, out_dir=OUT):
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
     out = sess.run(None, feeds)[0]
     for k, v in feeds.items():
-        np.save(OUT / f"{prefix}_golden_{k}.npy", v)
-    np.save(OUT / f"{prefix}_golden_out.npy", out)
+        np.save(out_dir / f"{prefix}_golden_{k}.npy", v)
+    np.save(out_dir / f"{prefix}_golden_out.npy", out)
     return out
 
 
