@@ -35,9 +35,9 @@ fn len_near(r: &mut NoiseRng, n: usize) -> usize {
 
 /// Half the time clean values, half the time with random bit patterns sprinkled in.
 fn wild_f16(r: &mut NoiseRng, n: usize) -> Vec<f16> {
-    let wild = r.next_u64() % 2 == 0;
+    let wild = r.next_u64().is_multiple_of(2);
     (0..n)
-        .map(|_| if wild && r.next_u64() % 8 == 0 { f16::from_bits(r.next_u64() as u16) } else { f16::from_f32(0.5) })
+        .map(|_| if wild && r.next_u64().is_multiple_of(8) { f16::from_bits(r.next_u64() as u16) } else { f16::from_f32(0.5) })
         .collect()
 }
 
@@ -86,7 +86,7 @@ fn random_bad_inputs_never_panic() {
                 let lt = len_near(&mut r, TEXT_EMBED_DIM);
                 let text = wild_f16(&mut r, lt);
                 let mut out = vec![f16::ZERO; len_near(&mut r, n_out)];
-                let with_prev = r.next_u64() % 2 == 0;
+                let with_prev = r.next_u64().is_multiple_of(2);
                 match s2.forecast(&frame, with_prev.then_some(&prev[..]), &text, r.next_u64(), &mut out) {
                     Ok(()) => {
                         oks += 1;
