@@ -37,7 +37,13 @@ fn len_near(r: &mut NoiseRng, n: usize) -> usize {
 fn wild_f16(r: &mut NoiseRng, n: usize) -> Vec<f16> {
     let wild = r.next_u64().is_multiple_of(2);
     (0..n)
-        .map(|_| if wild && r.next_u64().is_multiple_of(8) { f16::from_bits(r.next_u64() as u16) } else { f16::from_f32(0.5) })
+        .map(|_| {
+            if wild && r.next_u64().is_multiple_of(8) {
+                f16::from_bits(r.next_u64() as u16)
+            } else {
+                f16::from_f32(0.5)
+            }
+        })
         .collect()
 }
 
