@@ -20,6 +20,8 @@ pub enum Slot {
     Text,
     /// A diffusion sample.
     Sample,
+    /// The optical-flow scratch buffer ([`crate::flow::scratch_len`] elements).
+    FlowScratch,
 }
 
 /// Which stage produced a non-finite value.
@@ -85,6 +87,7 @@ impl fmt::Display for Slot {
             Slot::Flow => "pixel-motion field",
             Slot::Text => "text embedding",
             Slot::Sample => "diffusion sample",
+            Slot::FlowScratch => "optical-flow scratch buffer",
         })
     }
 }

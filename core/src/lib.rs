@@ -28,6 +28,7 @@ extern crate alloc;
 pub mod config;
 pub mod ddim;
 pub mod error;
+pub mod flow;
 pub mod model;
 pub mod motion;
 pub mod rng;

@@ -16,10 +16,13 @@ struct Cli {
 enum Cmd {
     /// Forecast pixel motion for one frame with a System-2 U-Net and write a picture of it.
     Forecast(cli::forecast::Args),
+    /// Dense optical flow between two frames (core estimator): picture, or batch .npy mode.
+    Flow(cli::flow::Args),
 }
 
 fn main() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Forecast(a) => cli::forecast::run(a),
+        Cmd::Flow(a) => cli::flow::run(a),
     }
 }

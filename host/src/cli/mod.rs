@@ -1,3 +1,4 @@
 //! One module per `host` subcommand: a clap `Args` struct and a `run` function.
 
+pub mod flow;
 pub mod forecast;

@@ -1,0 +1,275 @@
+use super::*;
+use crate::config::{PROFILE_64, PROFILE_128};
+
+/// A smooth colour texture defined everywhere on the plane (so warps need no border handling):
+/// sums of oriented sinusoids and Gaussian blobs, values in 0–255.
+fn texture(x: f32, y: f32, c: usize) -> f32 {
+    let c = c as f32;
+    let mut v = 0.0;
+    for k in 0..6 {
+        let k = k as f32;
+        let (fx, fy) = (0.05 + 0.045 * k, 0.11 - 0.017 * k);
+        v += (fx * x + fy * y + 1.3 * k + 0.7 * c).sin() * (1.0 / (1.0 + 0.3 * k));
+    }
+    for (bx, by) in [(20.0, 30.0), (45.0, 15.0), (90.0, 70.0), (60.0, 100.0)] {
+        let r2 = (x - bx) * (x - bx) + (y - by) * (y - by);
+        v += 1.5 * (-r2 / 60.0).exp();
+    }
+    (128.0 + 40.0 * v).clamp(0.0, 255.0)
+}
+
+/// Renders `H×W×3` bytes with pixel `q` showing the texture at `src(q)`.
+fn render(shape: ImageShape, src: impl Fn(f32, f32) -> (f32, f32)) -> Vec<u8> {
+    let mut f = vec![0u8; config::frame_len(shape)];
+    for y in 0..shape.height {
+        for x in 0..shape.width {
+            let (sx, sy) = src(x as f32, y as f32);
+            for c in 0..3 {
+                f[3 * (y * shape.width + x) + c] = texture(sx, sy, c).round() as u8;
+            }
+        }
+    }
+    f
+}
+
+const PRESETS: [(&str, FlowConfig); 3] =
+    [("default", FlowConfig::DEFAULT), ("fast", FlowConfig::FAST), ("ultrafast", FlowConfig::ULTRAFAST)];
+
+fn flow_px(shape: ImageShape, a: &[u8], b: &[u8]) -> Vec<f32> {
+    flow_px_with(shape, FlowConfig::DEFAULT, a, b)
+}
+
+fn flow_px_with(shape: ImageShape, cfg: FlowConfig, a: &[u8], b: &[u8]) -> Vec<f32> {
+    let mut scratch = vec![0.0; scratch_len(shape)];
+    let mut fl = DenseFlow::new(shape, cfg, &mut scratch).unwrap();
+    let mut out = vec![f32::NAN; config::flow_len(shape)];
+    fl.estimate_px(a, b, &mut out).unwrap();
+    out
+}
+
+/// Mean end-point error against `gt(x, y)`, over pixels at least `margin` from the border.
+fn epe(shape: ImageShape, flow: &[f32], margin: usize, gt: impl Fn(f32, f32) -> (f32, f32)) -> f32 {
+    let n = shape.pixels();
+    let (mut s, mut cnt) = (0.0, 0.0);
+    for y in margin..shape.height - margin {
+        for x in margin..shape.width - margin {
+            let i = y * shape.width + x;
+            let (gx, gy) = gt(x as f32, y as f32);
+            s += (flow[i] - gx).hypot(flow[n + i] - gy);
+            cnt += 1.0;
+        }
+    }
+    s / cnt
+}
+
+#[test]
+fn recovers_subpixel_translation() {
+    for shape in [PROFILE_64, PROFILE_128] {
+        for (name, cfg) in PRESETS {
+            let (tx, ty) = (2.3, -1.7);
+            let a = render(shape, |x, y| (x, y));
+            // Target pixel q shows the point at q − t, so reference pixel p appears at p + t.
+            let b = render(shape, |x, y| (x - tx, y - ty));
+            let f = flow_px_with(shape, cfg, &a, &b);
+            let e = epe(shape, &f, 4, |_, _| (tx, ty));
+            eprintln!("translation {}: {name} EPE {e:.3}", shape.width);
+            assert!(e < 0.12, "{shape:?} {name}: EPE {e}");
+        }
+    }
+}
+
+#[test]
+fn recovers_large_translation() {
+    let shape = PROFILE_64;
+    let (tx, ty) = (-7.5, 5.2);
+    let a = render(shape, |x, y| (x, y));
+    let b = render(shape, |x, y| (x - tx, y - ty));
+    for (name, cfg) in PRESETS {
+        let f = flow_px_with(shape, cfg, &a, &b);
+        let e = epe(shape, &f, 8, |_, _| (tx, ty));
+        eprintln!("large translation: {name} EPE {e:.3}");
+        assert!(e < 0.2, "{name}: EPE {e}");
+    }
+}
+
+#[test]
+fn recovers_rotation() {
+    let shape = PROFILE_64;
+    let (cx, cy) = (31.5, 31.5);
+    let th = 6f32.to_radians();
+    let (c, s) = (th.cos(), th.sin());
+    let a = render(shape, |x, y| (x, y));
+    // Target = reference rotated by θ about the centre: q = R(p − c) + c, rendered by R⁻¹.
+    let b = render(shape, |x, y| {
+        let (dx, dy) = (x - cx, y - cy);
+        (cx + c * dx + s * dy, cy - s * dx + c * dy)
+    });
+    for (name, cfg) in PRESETS {
+        let f = flow_px_with(shape, cfg, &a, &b);
+        let e = epe(shape, &f, 6, |x, y| {
+            let (dx, dy) = (x - cx, y - cy);
+            (c * dx - s * dy - dx, s * dx + c * dy - dy)
+        });
+        eprintln!("rotation: {name} EPE {e:.3}");
+        // Patches are translations: without refinement a rotation's field is piecewise flat.
+        let bound = if cfg.refine_outer > 0 { 0.3 } else { 0.6 };
+        assert!(e < bound, "{name}: EPE {e}");
+    }
+}
+
+#[test]
+fn identical_frames_give_exactly_zero_motion() {
+    let shape = PROFILE_64;
+    let a = render(shape, |x, y| (x, y));
+    for (name, cfg) in PRESETS {
+        let f = flow_px_with(shape, cfg, &a, &a);
+        assert!(f.iter().all(|&d| d == 0.0), "{name}: max {}", f.iter().fold(0f32, |m, d| m.max(d.abs())));
+    }
+    let mut scratch = vec![0.0; scratch_len(shape)];
+    let mut fl = DenseFlow::new(shape, FlowConfig::DEFAULT, &mut scratch).unwrap();
+    let mut enc = vec![f16::ONE; config::flow_len(shape)];
+    fl.previous_motion(&a, &a, &mut enc).unwrap();
+    assert!(enc.iter().all(|&v| v == f16::from_f32(motion::ZERO_MOTION)));
+}
+
+#[test]
+fn textureless_and_saturated_frames_stay_finite_and_still() {
+    let shape = PROFILE_64;
+    let n = config::frame_len(shape);
+    let grey = vec![128u8; n];
+    let darker = vec![90u8; n];
+    let white = vec![255u8; n];
+    let black = vec![0u8; n];
+    let textured = render(shape, |x, y| (x, y));
+    let mut clipped = render(shape, |x, y| (x - 1.0, y));
+    clipped.iter_mut().for_each(|v| *v = v.saturating_mul(3));
+    let cases: [(&str, &[u8], &[u8], f32); 6] = [
+        ("grey/grey", &grey, &grey, 0.0),
+        ("grey/darker", &grey, &darker, 0.0),
+        ("white/black", &white, &black, 0.0),
+        ("black/white", &black, &white, 0.0),
+        ("white/textured", &white, &textured, 1e9),
+        ("saturated texture", &clipped, &clipped, 0.0),
+    ];
+    for (name, a, b, bound) in cases {
+        for (preset, cfg) in PRESETS {
+            let f = flow_px_with(shape, cfg, a, b);
+            assert!(f.iter().all(|d| d.is_finite()), "{name} {preset}: non-finite");
+            let max = f.iter().fold(0f32, |m, d| m.max(d.abs()));
+            assert!(max <= bound, "{name} {preset}: max |d| = {max}");
+        }
+    }
+}
+
+#[test]
+fn any_size_runs_and_is_deterministic() {
+    for (h, w) in [(1, 1), (1, 7), (5, 3), (17, 9), (37, 128), (128, 128), (64, 100)] {
+        let shape = ImageShape { height: h, width: w };
+        let a = render(shape, |x, y| (x, y));
+        let b = render(shape, |x, y| (x - 1.5, y + 0.5));
+        let f1 = flow_px(shape, &a, &b);
+        let f2 = flow_px(shape, &a, &b);
+        assert!(f1.iter().all(|d| d.is_finite()), "{h}x{w}");
+        assert!(f1.iter().zip(&f2).all(|(x, y)| x.to_bits() == y.to_bits()), "{h}x{w} not deterministic");
+    }
+}
+
+#[test]
+fn encoded_output_matches_pixels() {
+    let shape = ImageShape { height: 48, width: 64 };
+    let a = render(shape, |x, y| (x, y));
+    let b = render(shape, |x, y| (x - 3.0, y - 1.0));
+    let px = flow_px(shape, &a, &b);
+    let mut scratch = vec![0.0; scratch_len(shape)];
+    let mut fl = DenseFlow::new(shape, FlowConfig::DEFAULT, &mut scratch).unwrap();
+    let mut enc = vec![f16::ZERO; config::flow_len(shape)];
+    fl.estimate(&a, &b, &mut enc).unwrap();
+    let n = shape.pixels();
+    for i in 0..n {
+        assert_eq!(enc[i], f16::from_f32(motion::encode(px[i], shape.width)));
+        assert_eq!(enc[n + i], f16::from_f32(motion::encode(px[n + i], shape.height)));
+    }
+}
+
+#[test]
+fn wrong_lengths_and_configs_are_named_errors() {
+    let shape = PROFILE_64;
+    let len = scratch_len(shape);
+    let mut short = vec![0.0; len - 1];
+    assert_eq!(
+        DenseFlow::new(shape, FlowConfig::DEFAULT, &mut short).unwrap_err(),
+        Error::Length { slot: Slot::FlowScratch, expected: len, got: len - 1 }
+    );
+    let mut scratch = vec![0.0; len];
+    for bad in [ImageShape { height: 0, width: 8 }, ImageShape { height: 8, width: MAX_SIDE + 1 }] {
+        assert!(matches!(DenseFlow::new(bad, FlowConfig::DEFAULT, &mut scratch), Err(Error::Config(_))));
+    }
+    let bad_cfgs = [
+        FlowConfig { patch: 3, ..FlowConfig::DEFAULT },
+        FlowConfig { patch: MAX_PATCH + 1, ..FlowConfig::DEFAULT },
+        FlowConfig { stride: 1, ..FlowConfig::DEFAULT },
+        FlowConfig { stride: 9, ..FlowConfig::DEFAULT },
+        FlowConfig { iterations: 0, ..FlowConfig::DEFAULT },
+        FlowConfig { finest_level: MAX_LEVELS, ..FlowConfig::DEFAULT },
+        FlowConfig { smoothness: f32::NAN, ..FlowConfig::DEFAULT },
+        FlowConfig { smoothness: 1e-30, ..FlowConfig::DEFAULT },
+        FlowConfig { refine_outer: 17, ..FlowConfig::DEFAULT },
+    ];
+    for cfg in bad_cfgs {
+        assert!(matches!(DenseFlow::new(shape, cfg, &mut scratch), Err(Error::Config(_))), "{cfg:?}");
+    }
+    let mut fl = DenseFlow::new(shape, FlowConfig::DEFAULT, &mut scratch).unwrap();
+    let fl_n = config::flow_len(shape);
+    let fr_n = config::frame_len(shape);
+    let frame = vec![0u8; fr_n];
+    let mut out = vec![f16::ZERO; fl_n];
+    let other = vec![0u8; config::frame_len(PROFILE_128)];
+    assert_eq!(
+        fl.estimate(&frame, &other, &mut out),
+        Err(Error::Length { slot: Slot::Frame, expected: fr_n, got: other.len() })
+    );
+    assert_eq!(
+        fl.estimate(&frame[..fr_n - 1], &frame, &mut out),
+        Err(Error::Length { slot: Slot::Frame, expected: fr_n, got: fr_n - 1 })
+    );
+    assert_eq!(
+        fl.estimate(&frame, &frame, &mut out[..fl_n - 2]),
+        Err(Error::Length { slot: Slot::Flow, expected: fl_n, got: fl_n - 2 })
+    );
+    let mut px = vec![0.0f32; fl_n + 1];
+    assert_eq!(
+        fl.estimate_px(&frame, &frame, &mut px),
+        Err(Error::Length { slot: Slot::Flow, expected: fl_n, got: fl_n + 1 })
+    );
+}
+
+#[test]
+fn noise_and_extreme_frames_stay_finite() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = |len: usize| -> Vec<u8> {
+        (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 56) as u8
+            })
+            .collect()
+    };
+    for (h, w) in [(64, 64), (128, 128), (3, 128), (128, 2)] {
+        let shape = ImageShape { height: h, width: w };
+        let len = config::frame_len(shape);
+        let (a, b) = (noise(len), noise(len));
+        // A checkerboard of 0/255 against its one-pixel shift: maximal gradients everywhere.
+        let checker: Vec<u8> = (0..len).map(|i| if ((i / 3) % w + (i / 3) / w) % 2 == 0 { 255 } else { 0 }).collect();
+        let shifted: Vec<u8> = (0..len).map(|i| 255 - checker[i]).collect();
+        for (name, cfg) in PRESETS {
+            for (x, y) in [(&a, &b), (&checker, &shifted), (&a, &checker)] {
+                let f = flow_px_with(shape, cfg, x, y);
+                assert!(f.iter().all(|d| d.is_finite()), "{h}x{w} {name}: non-finite");
+                // The search never leaves the image by more than one side.
+                assert!(f.iter().all(|d| d.abs() <= 2.0 * MAX_SIDE as f32), "{h}x{w} {name}: runaway");
+            }
+        }
+    }
+}
