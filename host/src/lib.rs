@@ -2,5 +2,5 @@
 //! Everything here may allocate and do I/O; nothing here is linked into firmware.
 
 pub mod cli;
-pub mod npy;
+pub use ltm_sim::npy;
 pub mod viz;

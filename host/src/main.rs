@@ -18,11 +18,20 @@ enum Cmd {
     Forecast(cli::forecast::Args),
     /// Dense optical flow between two frames (core estimator): picture, or batch .npy mode.
     Flow(cli::flow::Args),
+    /// MuJoCo task suite: list tasks, record the expert dataset.
+    Sim(cli::sim::Args),
+    /// Play one episode (`--sim`) and write a GIF with the pixel-motion overlay.
+    Run(cli::run::Args),
+    /// Success rates of a policy per task × camera over seeds.
+    Eval(cli::eval::Args),
 }
 
 fn main() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Forecast(a) => cli::forecast::run(a),
         Cmd::Flow(a) => cli::flow::run(a),
+        Cmd::Sim(a) => cli::sim::run(a),
+        Cmd::Run(a) => cli::run::run(a),
+        Cmd::Eval(a) => cli::eval::run(a),
     }
 }

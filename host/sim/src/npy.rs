@@ -1,5 +1,8 @@
 //! Minimal `.npy` (format 1.0/2.0, C order, little-endian) reader and writer for the
-//! dtypes this project exchanges with Python: `<f4`, `|u1`, `<i8`.
+//! dtypes this project exchanges with Python: `<f4`, `|u1`, `<i4`, `<i8`.
+//!
+//! It lives in `ltm-sim` (which writes the simulation datasets) and `ltm-host` re-exports it
+//! as `ltm_host::npy`.
 
 use std::fs;
 use std::io::Write;
@@ -47,6 +50,17 @@ impl Dtype for u8 {
     }
     fn put_le(self, out: &mut Vec<u8>) {
         out.push(self);
+    }
+}
+
+impl Dtype for i32 {
+    const DESCR: &'static str = "<i4";
+    const SIZE: usize = 4;
+    fn from_le(b: &[u8]) -> Self {
+        i32::from_le_bytes([b[0], b[1], b[2], b[3]])
+    }
+    fn put_le(self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
     }
 }
 
@@ -164,5 +178,8 @@ mod tests {
         assert!(encode(&[5], &data).is_err());
         let one = encode(&[3], &[1i64, 2, 3]).unwrap();
         assert_eq!(parse::<i64>(&one).unwrap().shape, vec![3]);
+        let seg = encode(&[2, 2], &[-1i32, 0, 7, i32::MAX]).unwrap();
+        assert_eq!(parse::<i32>(&seg).unwrap().data, vec![-1, 0, 7, i32::MAX]);
+        assert!(parse::<i64>(&seg).is_err());
     }
 }

@@ -1,0 +1,261 @@
+//! Success rates of a policy over tasks × cameras × seeds, episodes in parallel.
+//!
+//! Every episode is independent and deterministic (its own model, data, policy and, when the
+//! policy needs frames, renderer), and results are sorted by (task, camera, seed) before
+//! they are aggregated, so the report is the same for any number of threads.
+
+use std::ops::Range;
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Env, Status, init_mujoco};
+use crate::episode::{Policy, View, play};
+use crate::render::{CAMERAS, Renderer};
+use crate::tasks::{ALL_TASKS, Task};
+
+/// Format tag of the JSON report.
+pub const EVAL_FORMAT: &str = "ltm-sim-eval/1";
+
+/// Parses seeds: `A..B` (B excluded), `A..=B`, a single number, or a comma-separated list.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let num = |t: &str| t.trim().parse::<u64>().with_context(|| format!("bad seed {t:?} in {s:?}"));
+    if let Some((a, b)) = s.split_once("..=") {
+        let (a, b) = (num(a)?, num(b)?);
+        if b < a {
+            bail!("empty seed range {s:?}");
+        }
+        return Ok((a..=b).collect());
+    }
+    if let Some((a, b)) = s.split_once("..") {
+        let r: Range<u64> = num(a)?..num(b)?;
+        if r.is_empty() {
+            bail!("empty seed range {s:?}");
+        }
+        return Ok(r.collect());
+    }
+    s.split(',').map(num).collect()
+}
+
+/// The result of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    /// Task name.
+    pub task: String,
+    /// Camera name.
+    pub camera: String,
+    /// Seed.
+    pub seed: u64,
+    /// Solved.
+    pub success: bool,
+    /// `success`, `timeout` or `failed`.
+    pub status: String,
+    /// Why it failed, when it did.
+    pub reason: Option<String>,
+    /// Control steps taken.
+    pub steps: usize,
+}
+
+/// Aggregate over a group of episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Task name (`all` for the overall row).
+    pub task: String,
+    /// Camera name (`all` when averaged over cameras).
+    pub camera: String,
+    /// Episodes.
+    pub episodes: usize,
+    /// Solved episodes.
+    pub successes: usize,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// Mean control steps of all episodes (failures count with the steps they took).
+    pub mean_steps: f64,
+    /// Mean control steps of the solved episodes (`null` if none).
+    pub mean_steps_success: Option<f64>,
+    /// Episodes that ended as `failed` (simulation or policy error).
+    pub failed: usize,
+}
+
+/// The report `host eval` prints and writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// [`EVAL_FORMAT`].
+    pub format: String,
+    /// Policy name.
+    pub policy: String,
+    /// Tasks evaluated.
+    pub tasks: Vec<String>,
+    /// Cameras evaluated.
+    pub cameras: Vec<String>,
+    /// Seeds evaluated.
+    pub seeds: Vec<u64>,
+    /// Image side used for policies that see frames.
+    pub size: usize,
+    /// One cell per task × camera.
+    pub cells: Vec<Cell>,
+    /// One cell per task over all cameras.
+    pub per_task: Vec<Cell>,
+    /// Everything.
+    pub overall: Cell,
+    /// Every episode, sorted by task, camera, seed.
+    pub episodes: Vec<EpisodeResult>,
+}
+
+fn cell(task: &str, camera: &str, eps: &[&EpisodeResult]) -> Cell {
+    let n = eps.len();
+    let ok: Vec<_> = eps.iter().filter(|e| e.success).collect();
+    let mean =
+        |v: &mut dyn Iterator<Item = usize>, n: usize| if n == 0 { 0.0 } else { v.sum::<usize>() as f64 / n as f64 };
+    Cell {
+        task: task.into(),
+        camera: camera.into(),
+        episodes: n,
+        successes: ok.len(),
+        success_rate: if n == 0 { 0.0 } else { ok.len() as f64 / n as f64 },
+        mean_steps: mean(&mut eps.iter().map(|e| e.steps), n),
+        mean_steps_success: (!ok.is_empty()).then(|| mean(&mut ok.iter().map(|e| e.steps), ok.len())),
+        failed: eps.iter().filter(|e| e.status == "failed").count(),
+    }
+}
+
+/// What to evaluate.
+#[derive(Debug, Clone)]
+pub struct EvalConfig {
+    /// Policy name for the report.
+    pub policy: String,
+    /// Tasks.
+    pub tasks: Vec<Task>,
+    /// Cameras.
+    pub cameras: Vec<&'static str>,
+    /// Seeds.
+    pub seeds: Vec<u64>,
+    /// Image side for policies that need frames.
+    pub size: usize,
+    /// Worker threads (`None`: one per core).
+    pub threads: Option<usize>,
+}
+
+fn one(task: Task, camera: &'static str, seed: u64, size: usize, policy: &mut dyn Policy) -> EpisodeResult {
+    let outcome = (|| {
+        if policy.needs_frames() {
+            let env = Env::new(task, seed)?;
+            let mut r = Renderer::new(env.model(), size, size)?;
+            play(task, seed, policy, Some(View { renderer: &mut r, camera, record_every: None }))
+        } else {
+            play(task, seed, policy, None)
+        }
+    })();
+    let (status, reason, steps) = match outcome {
+        Ok(rec) => match rec.status {
+            Status::Success => ("success", None, rec.steps),
+            Status::Timeout => ("timeout", None, rec.steps),
+            Status::Failed(r) => ("failed", Some(r), rec.steps),
+            Status::Running => ("failed", Some("episode did not end".into()), rec.steps),
+        },
+        Err(e) => ("failed", Some(format!("{e:#}")), 0),
+    };
+    EpisodeResult {
+        task: task.name().into(),
+        camera: camera.into(),
+        seed,
+        success: status == "success",
+        status: status.into(),
+        reason,
+        steps,
+    }
+}
+
+/// Runs every episode of `cfg` with a fresh policy from `make_policy` and aggregates.
+pub fn evaluate<P, F>(cfg: &EvalConfig, make_policy: F) -> Result<Report>
+where
+    P: Policy,
+    F: Fn(Task) -> P + Sync,
+{
+    init_mujoco();
+    let mut jobs = vec![];
+    for &t in &cfg.tasks {
+        for &c in &cfg.cameras {
+            for &s in &cfg.seeds {
+                jobs.push((t, c, s));
+            }
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.threads.unwrap_or(0))
+        .build()
+        .context("starting worker threads")?;
+    let mut episodes: Vec<EpisodeResult> =
+        pool.install(|| jobs.par_iter().map(|&(t, c, s)| one(t, c, s, cfg.size, &mut make_policy(t))).collect());
+    let order = |e: &EpisodeResult| {
+        let t = ALL_TASKS.iter().position(|t| t.name() == e.task).unwrap_or(usize::MAX);
+        let c = CAMERAS.iter().position(|c| *c == e.camera).unwrap_or(usize::MAX);
+        (t, c, e.seed)
+    };
+    episodes.sort_by_key(order);
+    let mut cells = vec![];
+    let mut per_task = vec![];
+    for &t in &cfg.tasks {
+        for &c in &cfg.cameras {
+            let eps: Vec<_> = episodes.iter().filter(|e| e.task == t.name() && e.camera == c).collect();
+            cells.push(cell(t.name(), c, &eps));
+        }
+        let eps: Vec<_> = episodes.iter().filter(|e| e.task == t.name()).collect();
+        per_task.push(cell(t.name(), "all", &eps));
+    }
+    let all: Vec<_> = episodes.iter().collect();
+    Ok(Report {
+        format: EVAL_FORMAT.into(),
+        policy: cfg.policy.clone(),
+        tasks: cfg.tasks.iter().map(|t| t.name().to_owned()).collect(),
+        cameras: cfg.cameras.iter().map(|c| (*c).to_owned()).collect(),
+        seeds: cfg.seeds.clone(),
+        size: cfg.size,
+        cells,
+        per_task,
+        overall: cell("all", "all", &all),
+        episodes,
+    })
+}
+
+impl Report {
+    /// The report as pretty JSON.
+    pub fn to_json(&self) -> Result<String> {
+        Ok(serde_json::to_string_pretty(self)?)
+    }
+
+    /// A Markdown table: one row per task, success rate per camera, then the task's mean
+    /// steps, and an overall row.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("| task | {} | all | mean steps |\n", self.cameras.join(" | "));
+        s += &format!("|---|{}---|---|\n", "---|".repeat(self.cameras.len()));
+        let pct = |c: &Cell| format!("{:.0}% ({}/{})", 100.0 * c.success_rate, c.successes, c.episodes);
+        for t in &self.per_task {
+            let row: Vec<String> = self.cells.iter().filter(|c| c.task == t.task).map(pct).collect();
+            s += &format!("| {} | {} | {} | {:.1} |\n", t.task, row.join(" | "), pct(t), t.mean_steps);
+        }
+        s += &format!(
+            "| **all** | {} | {} | {:.1} |\n",
+            vec![""; self.cameras.len()].join(" | "),
+            pct(&self.overall),
+            self.overall.mean_steps
+        );
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_lists_parse() {
+        assert_eq!(parse_seeds("0..3").unwrap(), vec![0, 1, 2]);
+        assert_eq!(parse_seeds("2..=3").unwrap(), vec![2, 3]);
+        assert_eq!(parse_seeds("7").unwrap(), vec![7]);
+        assert_eq!(parse_seeds("1, 5,9").unwrap(), vec![1, 5, 9]);
+        assert!(parse_seeds("3..1").is_err());
+        assert!(parse_seeds("x").is_err());
+    }
+}

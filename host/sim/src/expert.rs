@@ -1,0 +1,291 @@
+//! Scripted experts: one small state machine per task, reading privileged simulator state
+//! (object poses, joint angles) and emitting MetaWorld-style actions. They close the loop on
+//! the measured fingertip position every step, so pushes and grasps that slip are corrected
+//! or retried.
+
+use anyhow::Result;
+
+use crate::env::Env;
+use crate::tasks::Task;
+
+/// Proportional gain from position error (m) to action units (1 = 1 cm per step).
+const GAIN: f64 = 25.0;
+const OPEN: f32 = -1.0;
+const CLOSE: f32 = 1.0;
+/// Half-depth (y) of the closed fingers, as a paddle (m).
+const PADDLE: f64 = 0.016;
+/// Safe travel height of the fingertips (m).
+const TRAVEL_Z: f64 = 0.2;
+
+fn toward(ee: [f64; 3], goal: [f64; 3], grip: f32) -> [f32; 4] {
+    let a = |i: usize| ((goal[i] - ee[i]) * GAIN).clamp(-1.0, 1.0) as f32;
+    [a(0), a(1), a(2), grip]
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn dist_xy(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// `p` rotated about z by `theta`.
+fn rot_z(theta: f64, p: [f64; 2]) -> [f64; 2] {
+    let (s, c) = theta.sin_cos();
+    [c * p[0] - s * p[1], s * p[0] + c * p[1]]
+}
+
+/// The scripted expert of one task.
+#[derive(Debug, Clone)]
+pub struct Expert {
+    task: Task,
+    phase: u8,
+    timer: u32,
+}
+
+impl Expert {
+    /// The expert for `task`, at its first phase.
+    pub fn new(task: Task) -> Self {
+        Expert { task, phase: 0, timer: 0 }
+    }
+
+    fn go(&mut self, phase: u8) {
+        self.phase = phase;
+        self.timer = 0;
+    }
+
+    /// The next action for the current state of `env`.
+    pub fn act(&mut self, env: &Env) -> Result<[f32; 4]> {
+        self.timer += 1;
+        let ee = env.ee();
+        match self.task {
+            Task::ButtonTop => {
+                let b = env.geom_pos("button")?;
+                let top = b[2] + 0.012;
+                let above = [b[0], b[1], top + 0.05];
+                if self.phase == 0 && dist(ee, above) < 0.01 {
+                    self.go(1);
+                }
+                Ok(if self.phase == 0 {
+                    toward(ee, above, CLOSE)
+                } else {
+                    toward(ee, [b[0], b[1], top - 0.025], CLOSE)
+                })
+            }
+            Task::ButtonFront => {
+                let b = env.geom_pos("button")?;
+                let face = b[1] - 0.012;
+                let z = b[2] - 0.03;
+                let front = [b[0], face - PADDLE - 0.05, z];
+                if self.phase == 0 && dist(ee, front) < 0.01 {
+                    self.go(1);
+                }
+                Ok(if self.phase == 0 {
+                    toward(ee, front, CLOSE)
+                } else {
+                    toward(ee, [b[0], face - PADDLE + 0.03, z], CLOSE)
+                })
+            }
+            Task::DoorOpen => {
+                // hook the closed fingers between the door and its bar handle, then follow the arc
+                let hinge = env.body_pos("door")?;
+                let theta = env.joint_q("door")?;
+                let hook = |th: f64| {
+                    let p = rot_z(th, [0.155, -0.036]);
+                    [hinge[0] + p[0], hinge[1] + p[1], 0.10]
+                };
+                let h = hook(theta);
+                self.follow_arc(ee, h, hook(theta - 0.3), CLOSE)
+            }
+            Task::DoorClose => {
+                let hinge = env.body_pos("door")?;
+                let theta = env.joint_q("door")?;
+                let point = |th: f64, off: f64| {
+                    let p = rot_z(th, [0.16, -0.005 - PADDLE - off]);
+                    [hinge[0] + p[0], hinge[1] + p[1], 0.025]
+                };
+                let start = point(theta, 0.12);
+                if self.phase <= 1 {
+                    return self.follow_arc(ee, start, start, CLOSE);
+                }
+                Ok(toward(ee, point((theta + 0.3).min(0.1), 0.004), CLOSE))
+            }
+            Task::DrawerOpen => {
+                let bar = env.geom_pos("drawer_handle")?;
+                let hook = [bar[0], bar[1] + 0.031, 0.05];
+                self.follow_arc(ee, hook, [hook[0], hook[1] - 0.05, hook[2]], CLOSE)
+            }
+            Task::DrawerClose => {
+                let bar = env.geom_pos("drawer_handle")?;
+                let front = [bar[0], bar[1] - 0.008 - PADDLE - 0.04, 0.05];
+                if self.phase == 0 && dist(ee, front) < 0.012 {
+                    self.go(1);
+                }
+                Ok(if self.phase == 0 {
+                    toward(ee, front, CLOSE)
+                } else {
+                    toward(ee, [bar[0], bar[1] + 0.03, 0.05], CLOSE)
+                })
+            }
+            Task::FaucetTurn => {
+                let post = env.body_pos("faucet_lever")?;
+                let phi0 = env.body_mat("faucet_lever")?;
+                let phi = phi0[3].atan2(phi0[0]);
+                let at = |p: f64, back: f64| {
+                    let (s, c) = p.sin_cos();
+                    // contact point at 9 cm along the lever, backed off along -tangent
+                    [post[0] + 0.09 * c + back * s, post[1] + 0.09 * s - back * c, 0.085]
+                };
+                let start = at(phi, 0.05);
+                if self.phase <= 1 {
+                    return self.follow_arc(ee, start, start, CLOSE);
+                }
+                Ok(toward(ee, at(phi + 0.3, 0.009 + PADDLE + 0.002), CLOSE))
+            }
+            Task::Push => self.push(env, ee),
+            Task::PickPlaceBowl => {
+                let c = env.body_pos("bowl")?;
+                self.pick_place(env, ee, "block", Some([c[0], c[1], 0.07]))
+            }
+            Task::PickPlaceTray => {
+                let c = env.body_pos("tray")?;
+                self.pick_place(env, ee, "block", Some([c[0], c[1], 0.065]))
+            }
+            Task::PickRed => self.pick_place(env, ee, "red_block", None),
+            Task::PickBlue => self.pick_place(env, ee, "blue_block", None),
+        }
+    }
+
+    /// Phases 0–1: travel above `start` and descend onto it; phase 2: move towards `next`
+    /// (recomputed by the caller every step).
+    fn follow_arc(&mut self, ee: [f64; 3], start: [f64; 3], next: [f64; 3], grip: f32) -> Result<[f32; 4]> {
+        let above = [start[0], start[1], TRAVEL_Z];
+        match self.phase {
+            0 => {
+                if dist_xy(ee, above) < 0.01 {
+                    self.go(1);
+                }
+                Ok(toward(ee, [above[0], above[1], ee[2].max(TRAVEL_Z - 0.02)], grip))
+            }
+            1 => {
+                if dist(ee, start) < 0.008 {
+                    self.go(2);
+                }
+                Ok(toward(ee, start, grip))
+            }
+            _ => Ok(toward(ee, next, grip)),
+        }
+    }
+
+    fn push(&mut self, env: &Env, ee: [f64; 3]) -> Result<[f32; 4]> {
+        let p = env.body_pos("puck")?;
+        let g = env.geom_pos("goal")?;
+        let (dx, dy) = (g[0] - p[0], g[1] - p[1]);
+        let len = dx.hypot(dy).max(1e-6);
+        let d = [dx / len, dy / len];
+        let reach = 0.03 + PADDLE + 0.003;
+        let behind = |back: f64| [p[0] - d[0] * back, p[1] - d[1] * back, 0.01];
+        match self.phase {
+            0 => {
+                let b = behind(reach + 0.03);
+                let above = [b[0], b[1], 0.08];
+                if dist_xy(ee, above) < 0.01 {
+                    self.go(1);
+                }
+                Ok(toward(ee, [above[0], above[1], ee[2].max(0.07)], CLOSE))
+            }
+            1 => {
+                let b = behind(reach + 0.03);
+                if dist(ee, b) < 0.01 {
+                    self.go(2);
+                }
+                Ok(toward(ee, b, CLOSE))
+            }
+            2 => {
+                // lateral offset of the fingertips from the line through the puck towards the goal
+                let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
+                let lateral = rx * -d[1] + ry * d[0];
+                let along = rx * d[0] + ry * d[1];
+                if lateral.abs() > 0.02 || along > 0.0 {
+                    self.go(3);
+                }
+                let ahead = len.min(0.03);
+                let b = behind(reach - ahead);
+                Ok(toward(ee, b, CLOSE))
+            }
+            _ => {
+                if ee[2] > 0.07 {
+                    self.go(0);
+                }
+                Ok(toward(ee, [ee[0], ee[1], 0.09], CLOSE))
+            }
+        }
+    }
+
+    /// Grasps `object` from above and carries it to `place` (fingertip position to release
+    /// at); without `place`, lifts and holds it.
+    fn pick_place(&mut self, env: &Env, ee: [f64; 3], object: &str, place: Option<[f64; 3]>) -> Result<[f32; 4]> {
+        let b = env.body_pos(object)?;
+        let grasp = [b[0], b[1], b[2] - 0.012];
+        let held = dist(b, [ee[0], ee[1], ee[2] + 0.012]) < 0.03;
+        match self.phase {
+            0 => {
+                let above = [b[0], b[1], b[2] + 0.09];
+                if dist(ee, above) < 0.01 {
+                    self.go(1);
+                }
+                Ok(toward(ee, above, OPEN))
+            }
+            1 => {
+                if dist(ee, grasp) < 0.007 {
+                    self.go(2);
+                } else if dist_xy(ee, grasp) > 0.02 {
+                    self.go(0);
+                }
+                Ok(toward(ee, grasp, OPEN))
+            }
+            2 => {
+                if self.timer > 12 {
+                    self.go(if env.finger_opening() < 0.004 { 0 } else { 3 });
+                }
+                Ok(toward(ee, grasp, CLOSE))
+            }
+            3 => {
+                let lift = [ee[0], ee[1], 0.16];
+                if !held {
+                    self.go(0);
+                } else if ee[2] > 0.13 && place.is_some() {
+                    self.go(4);
+                }
+                Ok(toward(ee, [grasp[0], grasp[1], lift[2]], CLOSE))
+            }
+            4 => {
+                let Some(p) = place else { return Ok(toward(ee, ee, CLOSE)) };
+                let over = [p[0], p[1], 0.16];
+                if !held {
+                    self.go(0);
+                } else if dist_xy(ee, over) < 0.01 {
+                    self.go(5);
+                }
+                Ok(toward(ee, over, CLOSE))
+            }
+            5 => {
+                let Some(p) = place else { return Ok(toward(ee, ee, CLOSE)) };
+                if !held {
+                    self.go(0);
+                } else if dist(ee, p) < 0.01 {
+                    self.go(6);
+                }
+                Ok(toward(ee, p, CLOSE))
+            }
+            6 => {
+                if self.timer > 8 {
+                    self.go(7);
+                }
+                Ok(toward(ee, ee, OPEN))
+            }
+            _ => Ok(toward(ee, [ee[0], ee[1], 0.2], OPEN)),
+        }
+    }
+}

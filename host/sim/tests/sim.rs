@@ -1,0 +1,264 @@
+//! End-to-end checks of the simulator: determinism, camera geometry against rendered depth,
+//! ground-truth motion against the rendered frames, the dataset round trip, name errors and
+//! the experts.
+
+use std::path::PathBuf;
+
+use ltm_core::motion;
+use ltm_sim::dataset::{self, RecordConfig};
+use ltm_sim::episode::{View, play};
+use ltm_sim::gtflow::{pixel_motion, warp_back};
+use ltm_sim::render::{camera_id, camera_index, parse_cameras};
+use ltm_sim::{ALL_TASKS, CAMERAS, Env, Expert, Renderer, Status, Task};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ltm-sim-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn same_seed_same_episode_other_seed_other_episode() {
+    let run = |seed| {
+        let env = Env::new(Task::PickPlaceBowl, seed).unwrap();
+        let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+        let view = View { renderer: &mut r, camera: "corner_left", record_every: Some(10) };
+        play(Task::PickPlaceBowl, seed, &mut Expert::new(Task::PickPlaceBowl), Some(view)).unwrap()
+    };
+    let (a, b, c) = (run(3), run(3), run(4));
+    assert_eq!(a.final_state_hash, b.final_state_hash);
+    assert_eq!(a.actions, b.actions);
+    assert_eq!(a.frames, b.frames, "rendering is deterministic too");
+    assert_eq!(a.instruction, b.instruction);
+    assert_ne!(a.final_state_hash, c.final_state_hash);
+    assert_eq!(a.status, Status::Success);
+}
+
+#[test]
+fn rendered_depth_and_camera_matrices_agree_with_the_scene() {
+    let mut env = Env::new(Task::PickRed, 0).unwrap();
+    for size in [64, 128] {
+        let mut r = Renderer::new(env.model(), size, size).unwrap();
+        for name in CAMERAS {
+            let cam_id = camera_id(env.model(), name).unwrap();
+            let f = r.render(env.data_mut(), cam_id).unwrap();
+            let cam = r.camera(env.data(), cam_id).unwrap();
+            assert_eq!((f.rgb.len(), f.depth.len(), f.seg.len()), (3 * size * size, size * size, size * size));
+            let table = env.model().name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, "table").unwrap() as i32;
+            // every table pixel back-projects onto the table top (z = 0)
+            let mut n = 0;
+            for row in 0..size {
+                for col in 0..size {
+                    let i = row * size + col;
+                    if f.seg[i] == table {
+                        let p = cam.unproject(col as f64 + 0.5, row as f64 + 0.5, f64::from(f.depth[i]));
+                        assert!(p[2].abs() < 3e-3, "{name}@{size}: table pixel ({col},{row}) at z = {}", p[2]);
+                        n += 1;
+                    }
+                }
+            }
+            assert!(n > size * size / 10, "{name}: the table fills part of the view ({n} px)");
+            // the red block's centre projects onto a pixel showing the red block
+            let block = env.model().name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, "red_block").unwrap();
+            let (u, v, _) = cam.project(env.body_pos("red_block").unwrap());
+            let i = v as usize * size + u as usize;
+            assert_eq!(f.seg[i], block as i32, "{name}@{size}");
+            let px = &f.rgb[3 * i..3 * i + 3];
+            assert!(px[0] > px[1] && px[0] > px[2], "{name}@{size}: the block is red, got {px:?}");
+        }
+    }
+}
+
+#[test]
+fn ground_truth_motion_warps_the_next_frame_back() {
+    let task = Task::PickPlaceBowl;
+    let env = Env::new(task, 1).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let rec = play(
+        task,
+        1,
+        &mut Expert::new(task),
+        Some(View { renderer: &mut r, camera: "corner_right", record_every: Some(5) }),
+    )
+    .unwrap();
+    let cam = rec.camera.unwrap();
+    let (mut checked, mut err_flow, mut err_still, mut seg_agree) = (0usize, 0f64, 0f64, 0usize);
+    for i in 0..rec.frames.len().saturating_sub(2) {
+        let j = i + 2; // k = 10 control steps
+        let (fi, fj) = (&rec.frames[i], &rec.frames[j]);
+        let m = pixel_motion(&cam, fi, &rec.poses[i], &cam, fj, &rec.poses[j]).unwrap();
+        let back = warp_back(&fj.rgb, &m);
+        for p in 0..64 * 64 {
+            let moving = m.dx[p].hypot(m.dy[p]) > 1.0;
+            // skip pixels next to an object boundary, where bilinear sampling mixes surfaces
+            let (c, rw) = (p % 64, p / 64);
+            let interior = c > 0
+                && c < 63
+                && rw > 0
+                && rw < 63
+                && [p - 1, p + 1, p - 64, p + 64].iter().all(|&q| fi.seg[q] == fi.seg[p]);
+            if m.visible[p] == 1 && moving && interior {
+                checked += 1;
+                let e = |a: &[u8]| {
+                    (0..3).map(|c| (f64::from(a[3 * p + c]) - f64::from(fi.rgb[3 * p + c])).abs()).sum::<f64>() / 3.0
+                };
+                err_flow += e(&back);
+                err_still += e(&fj.rgb);
+                let (x, y) = ((c as f32 + 0.5 + m.dx[p]) as usize, (rw as f32 + 0.5 + m.dy[p]) as usize);
+                seg_agree += usize::from(fj.seg[y.min(63) * 64 + x.min(63)] == fi.seg[p]);
+            }
+        }
+        // the encoding is the core's
+        let enc = m.encoded();
+        assert_eq!(enc.len(), 2 * 64 * 64);
+        assert!((motion::decode(enc[100], 64) - m.dx[100]).abs() < 1e-3 || m.dx[100].abs() >= 16.0);
+    }
+    assert!(checked > 500, "the arm moves in view ({checked} moving visible pixels)");
+    let (err_flow, err_still) = (err_flow / checked as f64, err_still / checked as f64);
+    let agree = seg_agree as f64 / checked as f64;
+    eprintln!(
+        "warp check: {checked} px, mean |Δ| {err_flow:.2} (no motion: {err_still:.2}), segmentation agrees {agree:.3}"
+    );
+    assert!(
+        err_flow < 10.0,
+        "warping by the ground truth reproduces frame i within 10/255 on average, got {err_flow:.2}"
+    );
+    assert!(err_flow < 0.25 * err_still, "and does much better than assuming no motion ({err_still:.2})");
+    assert!(agree > 0.97, "the warped pixel lands on the same body: {agree:.3}");
+}
+
+#[test]
+fn dataset_roundtrip_and_resume() {
+    let root = scratch("dataset");
+    let cfg = RecordConfig {
+        root: root.clone(),
+        tasks: vec![Task::ButtonTop],
+        cameras: vec!["top"],
+        seeds: vec![2],
+        size: 64,
+        frame_stride: 5,
+        k_steps: 10,
+        keep_failures: true,
+    };
+    let mut outcomes = vec![];
+    let index = dataset::record(&cfg, |p| outcomes.push(p.outcome.clone())).unwrap();
+    assert_eq!(index.episodes.len(), 1);
+    assert!(outcomes[0].starts_with("written"), "{outcomes:?}");
+    let dir = root.join(&index.episodes[0].path);
+    let got = dataset::read_episode(&dir).unwrap();
+
+    // replay the same episode and compare with what was written
+    let env = Env::new(Task::ButtonTop, 2).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let rec = play(
+        Task::ButtonTop,
+        2,
+        &mut Expert::new(Task::ButtonTop),
+        Some(View { renderer: &mut r, camera: "top", record_every: Some(5) }),
+    )
+    .unwrap();
+    let t = rec.frames.len();
+    assert_eq!(got.meta.num_frames, t);
+    assert_eq!(got.meta.instruction, rec.instruction);
+    assert_eq!(got.meta.frame_steps, rec.frame_steps);
+    assert_eq!(got.meta.k_frames, 2);
+    assert!(got.meta.success);
+    assert_eq!(got.rgb.shape, vec![t, 64, 64, 3]);
+    assert_eq!(got.rgb.data, rec.frames.iter().flat_map(|f| f.rgb.clone()).collect::<Vec<_>>());
+    assert_eq!(got.depth.data, rec.frames.iter().flat_map(|f| f.depth.clone()).collect::<Vec<_>>());
+    assert_eq!(got.seg.data, rec.frames.iter().flat_map(|f| f.seg.clone()).collect::<Vec<_>>());
+    assert_eq!(got.actions.shape, vec![rec.steps, 4]);
+    assert_eq!(got.actions.data, rec.actions.iter().flatten().copied().collect::<Vec<_>>());
+    assert_eq!(got.flow.shape, vec![t, 2, 64, 64]);
+    let (next, prev) = dataset::motions(&rec, 2).unwrap();
+    assert_eq!(got.flow.data, next.iter().flat_map(|m| m.encoded()).collect::<Vec<_>>());
+    assert_eq!(got.flow_prev.data, prev.iter().flat_map(|m| m.encoded()).collect::<Vec<_>>());
+    assert!(got.flow_prev.data[..2 * 64 * 64].iter().all(|v| *v == 0.5), "y(0, -k) clamps to zero motion");
+    assert_eq!(got.body_pose.shape, vec![t, rec.body_names.len(), 7]);
+    assert_eq!(got.meta.body_names, rec.body_names);
+    assert_eq!(got.meta.camera_params.fx, rec.camera.unwrap().fx);
+
+    // a second run finds the episode complete and leaves no temporary files
+    let mut again = vec![];
+    dataset::record(&cfg, |p| again.push(p.outcome.clone())).unwrap();
+    assert_eq!(again, vec!["present".to_owned()]);
+    assert!(!root.join(".tmp").exists());
+    // other settings on the same root are refused
+    let other = RecordConfig { frame_stride: 2, ..cfg.clone() };
+    assert!(dataset::record(&other, |_| {}).unwrap_err().to_string().contains("recorded with"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn unknown_names_list_the_valid_ones() {
+    let e = Task::from_name("stack-blocks").unwrap_err().to_string();
+    for t in ALL_TASKS {
+        assert!(e.contains(t.name()), "{e}");
+    }
+    let e = camera_index("front").unwrap_err().to_string();
+    for c in CAMERAS {
+        assert!(e.contains(c), "{e}");
+    }
+    assert!(parse_cameras("top,nope").is_err());
+    assert_eq!(parse_cameras("all").unwrap(), CAMERAS.to_vec());
+    let env = Env::new(Task::Push, 0).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let e = play(
+        Task::Push,
+        0,
+        &mut Expert::new(Task::Push),
+        Some(View { renderer: &mut r, camera: "side", record_every: Some(5) }),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("corner_left"), "{e}");
+    assert!(Renderer::new(env.model(), 256, 256).is_err(), "larger than the offscreen buffer");
+}
+
+#[test]
+fn experts_solve_every_task() {
+    for task in ALL_TASKS {
+        let solved = (0..5)
+            .filter(|&seed| {
+                let rec = play(task, seed, &mut Expert::new(task), None).unwrap();
+                rec.status == Status::Success
+            })
+            .count();
+        assert!(solved >= 4, "{}: {solved}/5", task.name());
+    }
+}
+
+#[test]
+fn bad_actions_do_not_break_the_simulation() {
+    let mut env = Env::new(Task::DoorOpen, 0).unwrap();
+    for i in 0..60 {
+        let a = if i % 3 == 0 { [f32::NAN, f32::INFINITY, -1e30, f32::NAN] } else { [1.0, -1.0, -1.0, 1.0] };
+        env.step(a);
+    }
+    assert!(!matches!(env.status(), Status::Failed(_)), "{:?}", env.status());
+    assert!(env.ee().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn eval_report_does_not_depend_on_the_thread_count() {
+    use ltm_sim::eval::{EvalConfig, evaluate};
+    let cfg = |threads| EvalConfig {
+        policy: "expert".into(),
+        tasks: vec![Task::ButtonFront, Task::Push],
+        cameras: vec!["top", "corner_right"],
+        seeds: vec![0, 1, 2],
+        size: 64,
+        threads: Some(threads),
+    };
+    let one = evaluate(&cfg(1), Expert::new).unwrap();
+    let two = evaluate(&cfg(2), Expert::new).unwrap();
+    assert_eq!(one, two);
+    assert_eq!(one.episodes.len(), 12);
+    assert_eq!(one.cells.len(), 4);
+    assert_eq!(one.overall.episodes, 12);
+    let md = one.markdown();
+    assert!(md.contains("| button-front |") && md.contains("**all**"), "{md}");
+    let json: serde_json::Value = serde_json::from_str(&one.to_json().unwrap()).unwrap();
+    assert_eq!(json["format"], "ltm-sim-eval/1");
+    assert_eq!(json["cells"].as_array().unwrap().len(), 4);
+}

@@ -1,0 +1,65 @@
+//! `host eval`: success rate per task × camera over seeds, printed as a Markdown table and
+//! optionally written as JSON (schema: `host/sim/DATASET.md`, "Evaluation report").
+//! Episodes run in parallel; the numbers do not depend on the thread count.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use ltm_sim::eval::{EvalConfig, evaluate, parse_seeds};
+use ltm_sim::render::parse_cameras;
+use ltm_sim::{Expert, Task};
+
+use super::run::check_policy;
+
+/// Arguments of `host eval`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Policy.
+    #[arg(long, default_value = "expert")]
+    pub policy: String,
+    /// Comma-separated task names, or `all`.
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// Comma-separated camera names, or `all`.
+    #[arg(long, default_value = "all")]
+    pub cameras: String,
+    /// Seeds: `A..B` (B excluded), `A..=B`, `N` or a comma-separated list.
+    #[arg(long, default_value = "0..25")]
+    pub seeds: String,
+    /// Image side for policies that look at frames (64 or 128).
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write the full report (every episode) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// Runs `host eval`.
+pub fn run(a: Args) -> Result<()> {
+    check_policy(&a.policy)?;
+    let cfg = EvalConfig {
+        policy: a.policy.clone(),
+        tasks: Task::parse_list(&a.tasks)?,
+        cameras: parse_cameras(&a.cameras)?,
+        seeds: parse_seeds(&a.seeds)?,
+        size: a.size,
+        threads: a.threads,
+    };
+    let start = std::time::Instant::now();
+    let report = evaluate(&cfg, Expert::new)?;
+    print!("{}", report.markdown());
+    println!(
+        "\n{} episodes in {:.1} s; {} failed by the simulation or policy",
+        report.overall.episodes,
+        start.elapsed().as_secs_f64(),
+        report.overall.failed
+    );
+    if let Some(p) = &a.json {
+        std::fs::write(p, report.to_json()?).with_context(|| format!("writing {}", p.display()))?;
+        println!("report: {}", p.display());
+    }
+    Ok(())
+}
