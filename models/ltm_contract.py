@@ -1,6 +1,6 @@
 """The model I/O contract of `core/src/config.rs`, mirrored for the Python side.
 
-Keep in sync with config.rs; `tests/tests/contract_sync.rs` parses this file and fails when a
+Keep in sync with config.rs: `tests/tests/contract_sync.rs` parses this file and fails when a
 value here differs from the Rust constant of the same name.
 """
 PROFILE_64 = 64
