@@ -17,10 +17,13 @@ from ltm_contract import NoiseRng
 OUT = pathlib.Path(__file__).parent / "golden" / "ddim"
 N = 128  # elements of the toy sample: [2, 8, 8]
 CASES = {
-    # name: (steps, prediction_type, clip_sample, seed)
-    "eps25_clip": (25, "epsilon", True, 42),
-    "v25_noclip": (25, "v_prediction", False, 7),
-    "eps4_clip": (4, "epsilon", True, 3),
+    # name: (steps, prediction_type, clip_sample, seed, extra scheduler config)
+    "eps25_clip": (25, "epsilon", True, 42, {}),
+    "v25_noclip": (25, "v_prediction", False, 7, {}),
+    "eps4_clip": (4, "epsilon", True, 3, {}),
+    # a step count that does not divide 1000 (ratio 15), and Stable Diffusion's offsets
+    "eps64_clip": (64, "epsilon", True, 5, {}),
+    "eps10_offset1_noalpha1": (10, "epsilon", True, 9, {"steps_offset": 1, "set_alpha_to_one": False}),
 }
 
 
@@ -34,8 +37,8 @@ def main():
     base = DDIMScheduler()  # diffusers defaults: linear 1e-4..0.02, leading, set_alpha_to_one
     np.save(OUT / "alphas_cumprod.npy", base.alphas_cumprod.numpy().astype(np.float32))
     np.save(OUT / "noise_seed42_first64.npy", NoiseRng(42).normals(64))
-    for name, (steps, pred, clip, seed) in CASES.items():
-        s = DDIMScheduler(prediction_type=pred, clip_sample=clip)
+    for name, (steps, pred, clip, seed, extra) in CASES.items():
+        s = DDIMScheduler(prediction_type=pred, clip_sample=clip, **extra)
         s.set_timesteps(steps)
         x = torch.from_numpy(NoiseRng(seed).normals(N))
         traj = [x.clone()]

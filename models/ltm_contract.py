@@ -8,10 +8,16 @@ PROFILE_128 = 128
 FLOW_CHANNELS = 2
 RGB_CHANNELS = 3
 UNET_IN_CHANNELS = 7  # [noisy_flow(2), rgb(3), prev_flow(2)]
+UNET_NOISY_FLOW_AT = 0
+UNET_RGB_AT = 2
+UNET_PREV_FLOW_AT = 5
 UNET_OUT_CHANNELS = 2
 TEXT_EMBED_DIM = 384
 TEXT_TOKENS = 1
 VIT_IN_CHANNELS = 8  # [flow(2), x_i(3), x_{i+j}(3)]
+VIT_FLOW_AT = 0
+VIT_START_RGB_AT = 2
+VIT_CURRENT_RGB_AT = 5
 ACTION_DIM = 4  # [dx, dy, dz, grip]
 MOTION_RANGE = 0.25
 TRAIN_TIMESTEPS = 1000
@@ -26,7 +32,8 @@ VIT_OUTPUT = "action"
 
 
 class NoiseRng:
-    """xoshiro256** seeded by SplitMix64, Box-Muller normals: `core/src/rng.rs`, bit for bit."""
+    """xoshiro256** seeded by SplitMix64, Box-Muller normals: `core/src/rng.rs`, bit for bit
+    (checked with to_bits equality by tests/tests/ddim_golden.rs)."""
 
     M = (1 << 64) - 1
 

@@ -2,7 +2,7 @@
 exporter and the training scripts.
 
 System 2: diffusers' UNet2DConditionModel (what the official LangToMo code uses), scaled down
-from block channels 128..512 / 118M params to three levels of 32/64/96 channels (3.1M params) so that it
+from block channels 128..512 / 118M params to three levels of 32/64/96 channels (2.70M params) so that it
 trains on two CPU cores; attention (self + cross to the sentence) only at 16x16 and in the
 middle block, where 256 tokens keep it cheap (at 32x32 it cost 3/4 of the runtime). Inputs follow `ltm_contract`: sample [1,7,H,W], timestep [1],
 text [1,1,384] -> out [1,2,H,W].

@@ -31,8 +31,17 @@ impl ImageShape {
 pub const PROFILE_64: ImageShape = ImageShape { height: 64, width: 64 };
 /// Second profile: 128×128 (the paper's resolution).
 pub const PROFILE_128: ImageShape = ImageShape { height: 128, width: 128 };
-/// Largest image side any buffer in the core is sized for.
+/// Largest image side the core accepts (shapes are validated against it at construction).
 pub const MAX_SIDE: usize = 128;
+
+/// Checks that `shape` is usable: both sides in `1..=MAX_SIDE`.
+pub const fn validate_shape(shape: ImageShape) -> Result<(), crate::Error> {
+    if shape.height == 0 || shape.width == 0 || shape.height > MAX_SIDE || shape.width > MAX_SIDE {
+        Err(crate::Error::Config("image side must be in 1..=MAX_SIDE"))
+    } else {
+        Ok(())
+    }
+}
 
 /// Channels of a pixel-motion field: `[dx, dy]` (dx to the right, dy downwards, in pixels).
 pub const FLOW_CHANNELS: usize = 2;
@@ -82,6 +91,21 @@ pub const MAX_DDIM_STEPS: usize = 64;
 pub const TEACHER_DDIM_STEPS: usize = 25;
 /// Control steps between System-2 calls (k).
 pub const DEFAULT_REPLAN_EVERY: usize = 10;
+
+// The loops slice these buffers as contiguous channel blocks in exactly this order.
+const _: () = assert!(
+    UNET_NOISY_FLOW_AT == 0
+        && UNET_RGB_AT == UNET_NOISY_FLOW_AT + FLOW_CHANNELS
+        && UNET_PREV_FLOW_AT == UNET_RGB_AT + RGB_CHANNELS
+        && UNET_IN_CHANNELS == UNET_PREV_FLOW_AT + FLOW_CHANNELS
+        && UNET_OUT_CHANNELS == FLOW_CHANNELS
+);
+const _: () = assert!(
+    VIT_FLOW_AT == 0
+        && VIT_START_RGB_AT == VIT_FLOW_AT + FLOW_CHANNELS
+        && VIT_CURRENT_RGB_AT == VIT_START_RGB_AT + RGB_CHANNELS
+        && VIT_IN_CHANNELS == VIT_CURRENT_RGB_AT + RGB_CHANNELS
+);
 
 /// Tensor names of the U-Net ONNX graph.
 pub mod unet_io {

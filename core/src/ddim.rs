@@ -76,10 +76,11 @@ pub struct Ddim {
     table: Vec<DdimStep, MAX_DDIM_STEPS>,
 }
 
-/// torch.linspace(start, end, n, dtype=float32)[i], computed the way ATen's CPU kernel does.
+/// torch.linspace(start, end, n, dtype=float32)[i], computed the way ATen's vectorised CPU
+/// kernel does: f32 step, one fused multiply-add from the nearer end.
 fn linspace_f32(start: f32, end: f32, n: u32, i: u32) -> f32 {
     let step = (end - start) / (n - 1) as f32;
-    if i < n / 2 { start + step * i as f32 } else { end - step * (n - 1 - i) as f32 }
+    if i < n / 2 { libm::fmaf(step, i as f32, start) } else { libm::fmaf(-step, (n - 1 - i) as f32, end) }
 }
 
 impl Ddim {
@@ -104,8 +105,8 @@ impl Ddim {
             return Err(Error::Config("clip_sample range must be finite and positive"));
         }
         let ratio = cfg.train_timesteps / cfg.steps as u32;
-        let last = (cfg.steps as u32 - 1) * ratio + cfg.steps_offset;
-        if last >= cfg.train_timesteps {
+        let last = (cfg.steps as u32 - 1).checked_mul(ratio).and_then(|v| v.checked_add(cfg.steps_offset));
+        if last.is_none_or(|l| l >= cfg.train_timesteps) {
             return Err(Error::Config("steps_offset pushes a timestep past train_timesteps"));
         }
 
@@ -126,15 +127,16 @@ impl Ddim {
         for s in table.iter_mut() {
             s.alpha_prod_prev = final_alpha;
         }
-        let mut prod = 1.0f32;
+        // torch.cumprod on CPU keeps the running product in f64 and rounds each output to f32.
+        let mut prod = 1.0f64;
         for i in 0..cfg.train_timesteps {
-            prod *= 1.0 - linspace_f32(cfg.beta_start, cfg.beta_end, cfg.train_timesteps, i);
+            prod *= f64::from(1.0 - linspace_f32(cfg.beta_start, cfg.beta_end, cfg.train_timesteps, i));
             for s in table.iter_mut() {
                 if s.timestep == i {
-                    s.alpha_prod = prod;
+                    s.alpha_prod = prod as f32;
                 }
                 if s.timestep >= ratio && s.timestep - ratio == i {
-                    s.alpha_prod_prev = prod;
+                    s.alpha_prod_prev = prod as f32;
                 }
             }
         }
@@ -154,9 +156,9 @@ impl Ddim {
     /// One DDIM update (η = 0) of `sample` in place, given the model output at step `index`.
     pub fn step<S: Scalar, M: Scalar>(&self, index: usize, model_out: &[M], sample: &mut [S]) -> Result<(), Error> {
         let Some(st) = self.table.get(index) else {
-            return Err(Error::Config("ddim step index past the last step"));
+            return Err(Error::StepIndex { index, steps: self.table.len() });
         };
-        check_len(Slot::Sample, sample.len(), model_out.len())?;
+        check_len(Slot::UnetOutput, sample.len(), model_out.len())?;
         let sa = libm::sqrtf(st.alpha_prod);
         let sb = libm::sqrtf(1.0 - st.alpha_prod);
         let sa_prev = libm::sqrtf(st.alpha_prod_prev);
@@ -201,12 +203,14 @@ mod tests {
             DdimConfig { beta_start: 0.5, beta_end: 0.1, ..Default::default() },
             DdimConfig { clip_sample: Some(f32::NAN), ..Default::default() },
             DdimConfig { steps: 4, steps_offset: 300, ..Default::default() },
+            DdimConfig { steps: 25, steps_offset: u32::MAX - 100, ..Default::default() },
+            DdimConfig { steps: 2, train_timesteps: u32::MAX, ..Default::default() },
         ] {
             assert!(matches!(Ddim::new(cfg), Err(Error::Config(_))), "{cfg:?}");
         }
         let d = Ddim::new(DdimConfig::default()).unwrap();
         let mut s = [0.0f32; 4];
-        assert!(d.step(25, &[0.0f32; 4], &mut s).is_err());
+        assert_eq!(d.step(25, &[0.0f32; 4], &mut s), Err(Error::StepIndex { index: 25, steps: 25 }));
         assert!(matches!(d.step(0, &[0.0f32; 3], &mut s), Err(Error::Length { .. })));
     }
 }

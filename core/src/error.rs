@@ -16,6 +16,14 @@ pub enum Slot {
     Frame,
     /// A pixel-motion field, `[2, H, W]`.
     Flow,
+    /// The previous motion y(i, i−k) handed to System 2.
+    PrevFlow,
+    /// The buffer System 2 writes its forecast into.
+    Forecast,
+    /// The frame x_i a forecast was made from (System 1).
+    StartFrame,
+    /// The current frame x_{i+j} (System 1).
+    CurrentFrame,
     /// The sentence embedding.
     Text,
     /// A diffusion sample.
@@ -31,6 +39,8 @@ pub enum Stage {
     Input,
     /// The denoiser's output.
     Denoiser,
+    /// The diffusion sample after a DDIM step (overflow of the f16 buffer).
+    Sampler,
     /// The action head's output.
     ActionHead,
 }
@@ -65,6 +75,13 @@ pub enum Error {
     },
     /// A configuration value is out of range; the message names the field.
     Config(&'static str),
+    /// A DDIM step index past the sampler's table.
+    StepIndex {
+        /// The index asked for.
+        index: usize,
+        /// Steps the sampler has.
+        steps: usize,
+    },
     /// A NaN or ±Inf appeared.
     NonFinite(Stage),
     /// A model runner failed.
@@ -85,6 +102,10 @@ impl fmt::Display for Slot {
             Slot::VitInput => "ViT-T input buffer",
             Slot::Frame => "camera frame",
             Slot::Flow => "pixel-motion field",
+            Slot::PrevFlow => "previous pixel motion",
+            Slot::Forecast => "forecast output buffer",
+            Slot::StartFrame => "start frame x_i",
+            Slot::CurrentFrame => "current frame x_(i+j)",
             Slot::Text => "text embedding",
             Slot::Sample => "diffusion sample",
             Slot::FlowScratch => "optical-flow scratch buffer",
@@ -97,6 +118,7 @@ impl fmt::Display for Stage {
         f.write_str(match self {
             Stage::Input => "input",
             Stage::Denoiser => "denoiser output",
+            Stage::Sampler => "diffusion sample",
             Stage::ActionHead => "action head output",
         })
     }
@@ -121,6 +143,7 @@ impl fmt::Display for Error {
                 write!(f, "{slot}: expected {expected} elements, got {got}")
             }
             Error::Config(what) => write!(f, "invalid configuration: {what}"),
+            Error::StepIndex { index, steps } => write!(f, "DDIM step {index} asked of a {steps}-step sampler"),
             Error::NonFinite(stage) => write!(f, "NaN or Inf in {stage}"),
             Error::Model(e) => write!(f, "{e}"),
         }

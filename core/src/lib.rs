@@ -2,8 +2,9 @@
 //!
 //! LangToMo ("Pixel Motion as Universal Representation for Robot Control") splits control
 //! into **System 2**, a conditional diffusion U-Net that forecasts pixel motion
-//! ŷ(i, i+k) = D(x_i, y(i−k, i), c) (paper eq. 1), and **System 1**, which maps that motion to
-//! actions â(i+j) = F(ŷ(i, i+k), x_i, x_{i+j}) (paper eq. 3).
+//! ŷ(i, i+k) = D(x_i, y(i, i−k), c) (paper eq. 1, with the previous motion expressed relative
+//! to the current frame as in the appendix "Relative Pixel Motion"), and **System 1**, which
+//! maps that motion to actions â(i+j) = F(ŷ(i, i+k), x_i, x_{i+j}) (paper eq. 3).
 //!
 //! This crate holds everything that must run on the robot itself and therefore:
 //! - is `no_std` unless the `std` feature is on;

@@ -1,6 +1,6 @@
 //! The seeded noise source for DDIM. Same seed ⇒ same numbers on every target.
 //!
-//! Definition (reproduced in `models/ddim_golden.py`):
+//! Definition (reproduced in `models/ltm_contract.py`, `NoiseRng`):
 //! - state: xoshiro256** (Blackman & Vigna), seeded by four successive outputs of
 //!   SplitMix64 started at `seed`;
 //! - uniform: `u = ((next >> 11) + 1) · 2⁻⁵³`, in (0, 1];

@@ -21,6 +21,7 @@ impl<'a, A: ActionHead> LearnedSystem1<'a, A> {
     /// `input` must hold `VIT_IN_CHANNELS · H · W` elements for the head's shape.
     pub fn new(head: A, input: &'a mut [f16]) -> Result<Self, Error> {
         let shape = head.shape();
+        config::validate_shape(shape)?;
         check_len(Slot::VitInput, config::vit_input_len(shape), input.len())?;
         Ok(LearnedSystem1 { shape, head, input })
     }
@@ -35,6 +36,8 @@ impl<'a, A: ActionHead> LearnedSystem1<'a, A> {
     pub fn act(&mut self, flow: &[f16], start: &[u8], current: &[u8]) -> Result<[f32; ACTION_DIM], Error> {
         let n = self.shape.pixels();
         check_len(Slot::Flow, config::flow_len(self.shape), flow.len())?;
+        check_len(Slot::StartFrame, config::frame_len(self.shape), start.len())?;
+        check_len(Slot::CurrentFrame, config::frame_len(self.shape), current.len())?;
         if !all_finite(flow) {
             return Err(Error::NonFinite(Stage::Input));
         }

@@ -6,9 +6,7 @@
 
 use half::f16;
 
-use crate::config::{
-    self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS, UNET_NOISY_FLOW_AT, UNET_PREV_FLOW_AT, UNET_RGB_AT,
-};
+use crate::config::{self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS, UNET_PREV_FLOW_AT, UNET_RGB_AT};
 use crate::ddim::{Ddim, DdimConfig};
 use crate::error::{Error, Slot, Stage, check_len};
 use crate::model::Denoiser;
@@ -45,9 +43,7 @@ impl<'a, D: Denoiser> System2<'a, D> {
     /// Checks the buffers against the denoiser's shape and builds the sampler.
     pub fn new(denoiser: D, ddim: DdimConfig, bufs: System2Buffers<'a>) -> Result<Self, Error> {
         let shape = denoiser.shape();
-        if shape.height == 0 || shape.width == 0 || shape.height > config::MAX_SIDE || shape.width > config::MAX_SIDE {
-            return Err(Error::Config("image side must be in 1..=MAX_SIDE"));
-        }
+        config::validate_shape(shape)?;
         let (n_in, n_out) = System2Buffers::lens(shape);
         check_len(Slot::UnetInput, n_in, bufs.unet_in.len())?;
         check_len(Slot::UnetOutput, n_out, bufs.unet_out.len())?;
@@ -71,9 +67,11 @@ impl<'a, D: Denoiser> System2<'a, D> {
 
     /// Forecasts the motion from `frame` (x_i, `H×W×3` bytes) to k steps ahead.
     ///
-    /// `prev_flow` is the encoded motion y(i, i−k) (`[2, H, W]`), `None` at the first call
-    /// (zero motion). `text` is the sentence embedding. `out_flow` receives the encoded
-    /// forecast ŷ(i, i+k). The same inputs and `seed` give a bit-identical forecast.
+    /// `prev_flow` is the encoded motion y(i, i−k) (`[2, H, W]`): the *measured* motion from
+    /// the current frame x_i back to the past frame x_{i−k} (e.g. the core's dense flow on
+    /// that pair), not the previous forecast; `None` at the first call (zero motion). `text`
+    /// is the sentence embedding. `out_flow` receives the encoded forecast ŷ(i, i+k). The
+    /// same inputs and `seed` give a bit-identical forecast.
     pub fn forecast(
         &mut self,
         frame: &[u8],
@@ -84,18 +82,18 @@ impl<'a, D: Denoiser> System2<'a, D> {
     ) -> Result<(), Error> {
         let n = self.shape.pixels();
         let flow_n = config::flow_len(self.shape);
-        check_len(Slot::Flow, flow_n, out_flow.len())?;
+        check_len(Slot::Forecast, flow_n, out_flow.len())?;
         check_len(Slot::Text, TEXT_TOKENS * TEXT_EMBED_DIM, text.len())?;
         if !all_finite(text) {
             return Err(Error::NonFinite(Stage::Input));
         }
         let input = &mut *self.bufs.unet_in;
-        let (sample, cond) = input.split_at_mut((UNET_NOISY_FLOW_AT + 2) * n);
+        let (sample, cond) = input.split_at_mut(flow_n);
         let (rgb, prev) = cond.split_at_mut((UNET_PREV_FLOW_AT - UNET_RGB_AT) * n);
         motion::frame_to_planes(self.shape, frame, rgb)?;
         match prev_flow {
             Some(p) => {
-                check_len(Slot::Flow, flow_n, p.len())?;
+                check_len(Slot::PrevFlow, flow_n, p.len())?;
                 if !all_finite(p) {
                     return Err(Error::NonFinite(Stage::Input));
                 }
@@ -113,6 +111,10 @@ impl<'a, D: Denoiser> System2<'a, D> {
             }
             let sample = &mut self.bufs.unet_in[..flow_n];
             self.ddim.step(i, self.bufs.unet_out, sample)?;
+            // f16 storage can overflow (|x0| ≈ 100·|x_t| early on without clipping)
+            if !all_finite(sample) {
+                return Err(Error::NonFinite(Stage::Sampler));
+            }
         }
         motion::flow_model_to_enc(&self.bufs.unet_in[..flow_n], out_flow)
     }

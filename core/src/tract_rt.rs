@@ -103,7 +103,8 @@ impl Session {
             .iter()
             .map(|o| model.node(o.node).name.clone())
             .collect();
-        if names.len() != facts.len() {
+        let distinct = names.iter().enumerate().all(|(i, n)| !names[..i].contains(n));
+        if names.len() != facts.len() || !distinct {
             return Err(err(format!(
                 "has inputs {names:?}, expected exactly {:?}",
                 facts.iter().map(|f| f.0).collect::<Vec<_>>()
@@ -140,9 +141,12 @@ impl Session {
     }
 
     /// Graph position of each input in `want`.
-    fn positions<const N: usize>(&self, want: [&str; N]) -> [usize; N] {
-        // load() checked that the names are exactly these, so every lookup succeeds.
-        want.map(|w| self.names.iter().position(|n| n == w).unwrap_or(0))
+    fn positions<const N: usize>(&self, want: [&str; N]) -> Option<[usize; N]> {
+        let mut out = [0usize; N];
+        for (o, w) in out.iter_mut().zip(want) {
+            *o = self.names.iter().position(|n| n == w)?;
+        }
+        Some(out)
     }
 
     /// Runs the graph after `fill` wrote each input, then hands the output to `read`.
@@ -228,7 +232,11 @@ impl TractUnet {
             (unet_io::TEXT, f32::datum_type(), &text),
         ];
         let session = Session::load(path, &facts, &[1, config::UNET_OUT_CHANNELS, h, w], opts)?;
-        let order = session.positions([unet_io::SAMPLE, unet_io::TIMESTEP, unet_io::TEXT]);
+        let order =
+            session.positions([unet_io::SAMPLE, unet_io::TIMESTEP, unet_io::TEXT]).ok_or_else(|| LoadError {
+                path: path.to_path_buf(),
+                reason: format!("inputs {:?} do not name {:?}", session.names, facts.map(|f| f.0)),
+            })?;
         Ok(TractUnet { shape, session, order })
     }
 

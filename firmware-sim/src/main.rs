@@ -24,10 +24,12 @@ struct GuardAlloc;
 
 static LOCKED: AtomicBool = AtomicBool::new(false);
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
+static REFUSED: AtomicU64 = AtomicU64::new(0);
 
 unsafe impl GlobalAlloc for GuardAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if LOCKED.load(Ordering::Relaxed) {
+            REFUSED.fetch_add(1, Ordering::Relaxed);
             return std::ptr::null_mut();
         }
         ALLOCS.fetch_add(1, Ordering::Relaxed);
@@ -123,15 +125,14 @@ fn main() {
     let mut ok = 0u32;
     for cycle in 0..10u64 {
         match s2.forecast(frame, Some(prev), text, cycle, flow) {
-            Ok(()) => {
-                prev.copy_from_slice(flow);
-                ok += 1;
-            }
+            // `prev` stays zero motion: with real frames it is the measured y(i, i−k)
+            // (core dense flow on x_i, x_{i−k}), never the previous forecast.
+            Ok(()) => ok += 1,
             Err(e) => {
                 let _ = writeln!(out, "cycle {cycle}: forecast failed: {e}");
             }
         }
     }
-    let after = ALLOCS.load(Ordering::SeqCst) - init_allocs;
+    let after = ALLOCS.load(Ordering::SeqCst) - init_allocs + REFUSED.load(Ordering::SeqCst);
     let _ = writeln!(out, "ran {ok}/10 System-2 cycles (4 DDIM steps each); allocations after init: {after}");
 }

@@ -90,11 +90,13 @@ fn tract_allocations_per_call_are_measured() {
     let input = vec![f16::from_f32(0.1); config::unet_input_len(shape)];
     let text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let mut out = vec![f16::ZERO; config::flow_len(shape)];
-    let (n, _) = measure("U-Net 64 (tract)", 3, || unet.denoise(&input, 500, &text, &mut out).unwrap());
-    assert!(n > 0, "tract allocates per call today; if this fails, update ARCHITECTURE.md");
+    let (n, bytes) = measure("U-Net 64 (tract)", 3, || unet.denoise(&input, 500, &text, &mut out).unwrap());
+    // ARCHITECTURE.md reports 1,382 / 60.3 MB; a regression past ~1.5× of that fails here.
+    assert!(n <= 2_100 && bytes <= 90_000_000, "U-Net call now makes {n} allocations, {bytes} bytes");
 
     let mut vit = TractVit::load(repo().join("models/probe/vit64.onnx"), shape).unwrap();
     let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
     let mut a = [0.0f32; ACTION_DIM];
-    measure("ViT-T 64 (tract)", 5, || vit.act(&obs, &mut a).unwrap());
+    let (n, bytes) = measure("ViT-T 64 (tract)", 5, || vit.act(&obs, &mut a).unwrap());
+    assert!(n <= 450 && bytes <= 8_000_000, "ViT-T call now makes {n} allocations, {bytes} bytes");
 }

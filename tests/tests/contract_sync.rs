@@ -6,8 +6,12 @@ use ltm_tests::repo;
 fn python_constants() -> Vec<(String, String)> {
     let text = std::fs::read_to_string(repo().join("models/ltm_contract.py")).unwrap();
     text.lines()
-        .filter_map(|l| {
-            let l = l.split('#').next()?.trim();
+        .filter_map(|raw| {
+            // only top-level bindings: an indented line belongs to a class or function
+            if raw.starts_with(char::is_whitespace) {
+                return None;
+            }
+            let l = raw.split('#').next()?.trim();
             let (k, v) = l.split_once(" = ")?;
             (k.chars().all(|ch| ch.is_ascii_uppercase() || ch.is_ascii_digit() || ch == '_') && !k.is_empty())
                 .then(|| (k.to_string(), v.trim().to_string()))
@@ -18,9 +22,16 @@ fn python_constants() -> Vec<(String, String)> {
 #[test]
 fn every_shared_constant_matches() {
     let py = python_constants();
-    let get =
-        |k: &str| py.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone()).unwrap_or_else(|| panic!("{k} missing"));
-    let ints: [(&str, usize); 11] = [
+    let get = |k: &str| {
+        py.iter().rev().find(|(n, _)| n == k).map(|(_, v)| v.clone()).unwrap_or_else(|| panic!("{k} missing"))
+    };
+    let ints: [(&str, usize); 17] = [
+        ("UNET_NOISY_FLOW_AT", c::UNET_NOISY_FLOW_AT),
+        ("UNET_RGB_AT", c::UNET_RGB_AT),
+        ("UNET_PREV_FLOW_AT", c::UNET_PREV_FLOW_AT),
+        ("VIT_FLOW_AT", c::VIT_FLOW_AT),
+        ("VIT_START_RGB_AT", c::VIT_START_RGB_AT),
+        ("VIT_CURRENT_RGB_AT", c::VIT_CURRENT_RGB_AT),
         ("PROFILE_64", c::PROFILE_64.width),
         ("PROFILE_128", c::PROFILE_128.width),
         ("FLOW_CHANNELS", c::FLOW_CHANNELS),

@@ -61,7 +61,9 @@ fn random_bad_inputs_never_panic() {
             beta_end: (r.next_uniform() as f32) * 0.05,
             prediction: if case % 2 == 0 { Prediction::Epsilon } else { Prediction::VPrediction },
             clip_sample: if case % 3 == 0 { None } else { Some(r.next_normal()) },
-            steps_offset: (r.next_u64() % 3) as u32,
+            steps_offset: if case % 4 == 0 { r.next_u64() as u32 } else { (r.next_u64() % 3) as u32 },
+            train_timesteps: if case % 7 == 0 { r.next_u64() as u32 } else { 1000 },
+            set_alpha_to_one: case % 2 == 1,
             ..Default::default()
         };
         if let Ok(d) = Ddim::new(cfg) {

@@ -1,14 +1,14 @@
 //! tract runs the probe models (UNTRAINED, random weights) like onnxruntime does
 //! (models/export_probe.py wrote the golden I/O), and refuses bad files and inputs by name.
 //!
-//! Tolerance: 1e-3 absolute. Inputs go through the core's f16 buffers, so the comparison
-//! feeds f16-rounded inputs to tract while onnxruntime saw f32; outputs are compared in f32
-//! before the f16 store. Measured error is printed.
+//! Tolerances: U-Net 5e-3 absolute, ViT-T 1e-3. Inputs go through the core's f16 buffers, so
+//! tract sees f16-rounded inputs while onnxruntime saw f32, and the U-Net output is compared
+//! after the runner's f16 store (|y| ≈ 2 ⇒ ≤ 1e-3 rounding). Measured error is printed.
 
 use half::f16;
 use ltm_core::config::{ACTION_DIM, PROFILE_64, TEXT_EMBED_DIM};
 use ltm_core::ddim::DdimConfig;
-use ltm_core::error::{Error, Stage};
+use ltm_core::error::{Error, Slot, Stage};
 use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::system2::{System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
@@ -104,9 +104,15 @@ fn wrong_shapes_and_nan_inputs_are_named_errors() {
     let mut bad_text = text.clone();
     bad_text[3] = f16::INFINITY;
     assert_eq!(s2.forecast(&frame, None, &bad_text, 0, &mut flow), Err(Error::NonFinite(Stage::Input)));
-    assert!(matches!(s2.forecast(&frame[1..], None, &text, 0, &mut flow), Err(Error::Length { .. })));
-    assert!(matches!(s2.forecast(&frame, None, &text[1..], 0, &mut flow), Err(Error::Length { .. })));
-    // NaN pixels in the U-Net's own input would come out as NaN and be caught at the denoiser
+    let slot_of = |r: Result<(), Error>| match r {
+        Err(Error::Length { slot, .. }) => Some(slot),
+        _ => None,
+    };
+    assert_eq!(slot_of(s2.forecast(&frame[1..], None, &text, 0, &mut flow)), Some(Slot::Frame));
+    assert_eq!(slot_of(s2.forecast(&frame, None, &text[1..], 0, &mut flow)), Some(Slot::Text));
+    let good_prev = vec![f16::from_f32(0.5); n_out];
+    assert_eq!(slot_of(s2.forecast(&frame, Some(&good_prev[1..]), &text, 0, &mut flow)), Some(Slot::PrevFlow));
+    assert_eq!(slot_of(s2.forecast(&frame, None, &text, 0, &mut flow[1..])), Some(Slot::Forecast));
     s2.forecast(&frame, None, &text, 0, &mut flow).unwrap();
     assert!(flow.iter().all(|v| v.to_f32().is_finite() && (0.0..=1.0).contains(&v.to_f32())));
 }
