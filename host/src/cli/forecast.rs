@@ -24,7 +24,10 @@ pub struct Args {
     /// Input frame (PNG, resized to the model size). Default: a built-in synthetic scene.
     #[arg(long)]
     pub frame: Option<PathBuf>,
-    /// Sentence embedding as a `.npy` of 384 f32. Default: the zero vector.
+    /// The instruction, embedded with the sentence encoder (all-MiniLM-L6-v2 through tract).
+    #[arg(long, conflicts_with = "text_embedding")]
+    pub instruction: Option<String>,
+    /// Sentence embedding as a `.npy` of 384 f32 instead of `--instruction`. Default: zeros.
     #[arg(long)]
     pub text_embedding: Option<PathBuf>,
     /// DDIM steps (must match what the model was trained or distilled for).
@@ -83,15 +86,22 @@ pub fn run(a: Args) -> Result<()> {
     }
     let shape = ImageShape { height: a.size, width: a.size };
     let frame = load_frame(a.frame.as_ref(), shape)?;
-    let text: Vec<f16> = match &a.text_embedding {
-        Some(p) => {
+    let text: Vec<f16> = match (&a.instruction, &a.text_embedding) {
+        (Some(sentence), _) => {
+            let t0 = Instant::now();
+            let mut enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
+            let e = enc.embed(sentence)?;
+            println!("text       {:?} embedded in {:.0} ms", sentence, t0.elapsed().as_secs_f64() * 1e3);
+            e.iter().map(|&v| f16::from_f32(v)).collect()
+        }
+        (None, Some(p)) => {
             let arr = npy::read::<f32>(p)?;
             if arr.data.len() != TEXT_TOKENS * TEXT_EMBED_DIM {
                 bail!("{}: text embedding has {} values, expected {TEXT_EMBED_DIM}", p.display(), arr.data.len());
             }
             arr.data.iter().map(|&v| f16::from_f32(v)).collect()
         }
-        None => vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM],
+        (None, None) => vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM],
     };
 
     let t0 = Instant::now();

@@ -2,7 +2,7 @@
 //! embeddings) on the 53 sentences of models/export_text_encoder.py.
 //! Tolerance: token ids exact; embedding cosine ≥ 0.99999 (tract vs PyTorch f32).
 
-use ltm_host::npy;
+use ltm_sim::npy;
 use ltm_text::{MAX_TOKENS, TextEncoder, default_model_dir};
 
 fn repo_text() -> std::path::PathBuf {
