@@ -14,15 +14,28 @@ For each reference pixel p the ground truth is where p's scene point is in the t
 covered or leaves the frame in the target are marked occluded and left out of the EPE.
 "all" = every non-occluded pixel, "moving" = non-occluded pixels with |gt| > 0.5 px.
 
+`--sim DIR` instead evaluates on the simulator's exact ground truth (host/sim/DATASET.md):
+every held-out episode (`--seeds`, default 0..5, which training does not use) of every task
+and camera under DIR, frame pairs (x_t, x_{t+k}) against `flow.npy` = y(t, t+k) on
+`flow_visible` pixels ("fwd"), and (x_t, x_{t−k}) against `flow_prev.npy` = y(t, t−k), the
+controller's previous motion ("bwd"), whose visibility is re-derived from depth, segmentation
+and body poses with the recorder's rule. Only full-horizon pairs are used; pixels whose
+encoded ground truth saturates (|d| ≥ MOTION_RANGE · side) are left out. EPE is pixel-weighted
+over each task × camera cell and summarised per task, per camera and overall.
+
 Timings are single-thread (cv2.setNumThreads(1)), median over `--repeat` runs per pair;
 OpenCV is timed on ready-made grey images, the core from RGB bytes (its luma conversion
 included), in the `host` process.
 
     models/.venv/bin/pip install -r models/requirements-flow.txt
     cargo build --release -p ltm-host
-    models/.venv/bin/python models/flow_compare.py            # table on stdout
+    models/.venv/bin/python models/flow_compare.py            # synthetic table on stdout
     models/.venv/bin/python models/flow_compare.py --json out.json --repeat 50
-Extra arguments after `--` go to `host flow` (e.g. `-- --refine-outer 0`).
+    models/.venv/bin/python models/flow_compare.py --sim models/data/sim64 --repeat 3
+    target/release/host sim record --out models/data/sim128 --size 128 --seeds 0..5
+    models/.venv/bin/python models/flow_compare.py --sim models/data/sim128 --repeat 3
+Each core preset of `--presets` is one row (`core_<preset>`); extra arguments after `--` go
+to every `host flow` call (e.g. `-- --refine-outer 0`).
 """
 
 from __future__ import annotations
@@ -263,39 +276,65 @@ def run_core(items, repeat, host, extra):
     return [f.transpose(1, 2, 0) for f in flows], (median, fastest)
 
 
-def epe_stats(flows, items):
-    per_cat = {}
-    for f, (cat, _, _, gt, valid) in zip(flows, items):
-        e = np.linalg.norm(f - gt, axis=-1)
-        moving = valid & (np.linalg.norm(gt, axis=-1) > 0.5)
-        d = per_cat.setdefault(cat, {"all": [], "moving": []})
-        d["all"].append(e[valid])
-        d["moving"].append(e[moving])
+def run_all(items, args, extra, reduce):
+    """{method: (reduce(flows, items), (median_us, min_us))} for the core presets and OpenCV's
+    methods (each method's flows are reduced, then dropped)."""
     out = {}
-    for cat, d in per_cat.items():
-        out[cat] = {k: float(np.concatenate(v).mean()) if sum(len(x) for x in v) else float("nan") for k, v in d.items()}
-    allp = [np.linalg.norm(f - it[3], axis=-1)[it[4]] for f, it in zip(flows, items)]
-    movp = [
-        np.linalg.norm(f - it[3], axis=-1)[it[4] & (np.linalg.norm(it[3], axis=-1) > 0.5)] for f, it in zip(flows, items)
-    ]
-    out["overall"] = {"all": float(np.concatenate(allp).mean()), "moving": float(np.concatenate(movp).mean())}
+    for preset in args.presets:
+        flows, us = run_core(items, args.repeat, args.host, ["--preset", preset, *extra])
+        out[f"core_{preset}"] = (reduce(flows, items), us)
+    if not args.only_core:
+        for name, fn in opencv_methods().items():
+            flows, us = run_opencv(fn, items, args.repeat)
+            out[name] = (reduce(flows, items), us)
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
-    ap.add_argument("--per-category", type=int, default=8)
-    ap.add_argument("--seed", type=int, default=6)
-    ap.add_argument("--repeat", type=int, default=20, help="timed runs per pair")
-    ap.add_argument("--host", type=Path, default=REPO / "target/release/host")
-    ap.add_argument("--json", type=Path, help="also write the numbers here")
-    ap.add_argument("--only-core", action="store_true", help="skip OpenCV (for tuning the core)")
-    ap.add_argument("--save-pairs", type=Path, help="write the frame pairs/gt of each size as .npz here")
-    args, extra = ap.parse_known_args()
-    extra = [e for e in extra if e != "--"]
-    cv2.setNumThreads(1)
+def epe_sums(flows, items):
+    """{group: [sum_all, n_all, sum_moving, n_moving]} per item group (category / cell)."""
+    acc = {}
+    for f, (group, _, _, gt, valid) in zip(flows, items):
+        e = np.linalg.norm(f - gt, axis=-1)
+        moving = valid & (np.linalg.norm(gt, axis=-1) > 0.5)
+        a = acc.setdefault(group, [0.0, 0, 0.0, 0])
+        a[0] += float(e[valid].sum())
+        a[1] += int(valid.sum())
+        a[2] += float(e[moving].sum())
+        a[3] += int(moving.sum())
+    return acc
 
+
+def pool(acc, keep=lambda g: True):
+    """Pixel-weighted {"all", "moving"} EPE over the groups `keep` selects."""
+    s = np.zeros(4)
+    for g, a in acc.items():
+        if keep(g):
+            s += np.array(a, np.float64)
+    div = lambda x, n: float(x / n) if n else float("nan")  # noqa: E731
+    return {"all": div(s[0], s[1]), "moving": div(s[2], s[3]), "pixels": int(s[1]), "moving_pixels": int(s[3])}
+
+
+def epe_stats(flows, items):
+    acc = epe_sums(flows, items)
+    out = {g: pool(acc, lambda x, g=g: x == g) for g in acc}
+    out["overall"] = pool(acc)
+    return out
+
+
+def print_ratio(methods, ref="dis_medium"):
+    if ref not in methods:
+        return
+    r_st, r_us = methods[ref]
+    for name, (st, us) in methods.items():
+        if name.startswith("core_"):
+            ratios = [st["overall"][k] / r_st["overall"][k] for k in ("all", "moving")]
+            print(
+                f"{name} vs {ref}: EPE ratio {ratios[0]:.3f} (all) {ratios[1]:.3f} (moving), "
+                f"speed-up {r_us[0] / us[0]:.2f}x (median) {r_us[1] / us[1]:.2f}x (min)"
+            )
+
+
+def synthetic(args, extra):
     results = {}
     for side in args.sizes:
         items = dataset(side, args.per_category, args.seed)
@@ -308,13 +347,7 @@ def main():
                 gt=np.stack([i[3] for i in items]),
                 valid=np.stack([i[4] for i in items]),
             )
-        methods = {}
-        flows, us = run_core(items, args.repeat, args.host, extra)
-        methods["core_dis"] = (epe_stats(flows, items), us)
-        if not args.only_core:
-            for name, fn in opencv_methods().items():
-                flows, us = run_opencv(fn, items, args.repeat)
-                methods[name] = (epe_stats(flows, items), us)
+        methods = run_all(items, args, extra, epe_stats)
         results[side] = methods
 
         print(f"\n## {side}x{side}: {len(items)} pairs, EPE px (all non-occluded / moving), us per pair (median / min over repeats, median over pairs)")
@@ -324,15 +357,158 @@ def main():
         for name, (st, us) in methods.items():
             cells = " | ".join(f"{st[c]['all']:.3f} / {st[c]['moving']:.3f}" for c in cats)
             print(f"| {name} | {cells} | {us[0]:.0f} / {us[1]:.0f} |")
-        if "dis_medium" in methods:
-            (ref_st, ref_us), (st, us) = methods["dis_medium"], methods["core_dis"]
-            ratios = [st["overall"][k] / ref_st["overall"][k] for k in ("all", "moving")]
-            print(
-                f"core vs dis_medium: EPE ratio {ratios[0]:.3f} (all) {ratios[1]:.3f} (moving), "
-                f"speed-up {ref_us[0] / us[0]:.2f}x (median) {ref_us[1] / us[1]:.2f}x (min)"
-            )
+        print_ratio(methods)
+    return {str(k): {m: {"epe": st, "median_us": us[0], "min_us": us[1]} for m, (st, us) in v.items()} for k, v in results.items()}
+
+
+# ----------------------------------------------------------------------------------------
+# simulator ground truth (host/sim/DATASET.md)
+
+
+def quat_to_mat(q):
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+DEPTH_TOL_ABS, DEPTH_TOL_REL = 0.01, 0.01
+
+
+def sim_motion(meta, depth, seg, pose, i, j):
+    """y(i, j) in pixels `[H, W, 2]` and its visibility, as host/sim/src/gtflow.rs computes
+    them: rigid body motion of each pixel's back-projected point, visible iff it projects in
+    front of the camera, inside the image, within 1 cm + 1 % of frame j's depth there."""
+    cam = meta["camera_params"]
+    k, m = np.array(cam["k"]), np.array(cam["world_to_cv"])
+    r, t = m[:3, :3], m[:3, 3]
+    h, w = meta["height"], meta["width"]
+    v, u = np.mgrid[0:h, 0:w] + 0.5
+    d = depth[i].astype(np.float64)
+    pc = np.stack([(u - k[0, 2]) / k[0, 0] * d, (v - k[1, 2]) / k[1, 1] * d, d], -1)
+    pw = (pc - t) @ r
+    s = seg[i]
+    out = pw.copy()
+    for b in np.unique(s[s >= 0]):
+        pi, pj = pose[i, b].astype(np.float64), pose[j, b].astype(np.float64)
+        sel = s == b
+        out[sel] = ((pw[sel] - pi[:3]) @ quat_to_mat(pi[3:])) @ quat_to_mat(pj[3:]).T + pj[:3]
+    qc = out @ r.T + t
+    z2 = qc[..., 2]
+    u2 = k[0, 0] * qc[..., 0] / z2 + k[0, 2]
+    v2 = k[1, 1] * qc[..., 1] / z2 + k[1, 2]
+    flow = np.stack([u2 - u, v2 - v], -1)
+    inside = (z2 > 0) & (u2 >= 0) & (v2 >= 0) & (u2 < w) & (v2 < h)
+    ui = np.clip(np.where(inside, u2, 0), 0, w - 1).astype(int)
+    vi = np.clip(np.where(inside, v2, 0), 0, h - 1).astype(int)
+    visible = inside & (np.abs(depth[j][vi, ui] - z2) <= DEPTH_TOL_ABS + DEPTH_TOL_REL * z2)
+    bg = s < 0
+    flow[bg] = 0
+    visible[bg] = seg[j][bg] < 0
+    return flow, visible
+
+
+def sim_items(root: Path, seeds, direction):
+    """[((task, camera), ref u8, tgt u8, gt [H, W, 2] px, valid)] for held-out episodes."""
+    items, checked = [], [0, 0]
+    for meta_path in sorted(root.glob("*/*/*/meta.json")):
+        ep = meta_path.parent
+        if ep.name.startswith("."):
+            continue
+        meta = json.loads(meta_path.read_text())
+        if meta["seed"] not in seeds:
+            continue
+        kf, side, rng = meta["k_frames"], meta["width"], meta["motion_range"]
+        rgb = np.load(ep / "rgb.npy")
+        enc = np.load(ep / ("flow.npy" if direction == "fwd" else "flow_prev.npy"))
+        need_geo = direction == "bwd" or checked[1] < 5
+        if need_geo:
+            depth, seg, pose = (np.load(ep / f"{n}.npy") for n in ("depth", "seg", "body_pose"))
+        vis_fwd = np.load(ep / "flow_visible.npy")
+        n = len(rgb)
+        frames = range(n - kf) if direction == "fwd" else range(kf, n)
+        for t in frames:
+            j = t + kf if direction == "fwd" else t - kf
+            gt = ((enc[t] - 0.5) * 2 * rng * side).transpose(1, 2, 0)
+            unsaturated = ((enc[t] > 0) & (enc[t] < 1)).all(0)
+            if direction == "fwd":
+                valid = vis_fwd[t] == 1
+                if need_geo:
+                    # Spot check that sim_motion is the recorder's rule (forward has a stored mask).
+                    _, vis = sim_motion(meta, depth, seg, pose, t, j)
+                    checked[0] += int((vis != valid).sum())
+            else:
+                geo, valid = sim_motion(meta, depth, seg, pose, t, j)
+                ok = valid & unsaturated
+                checked[0] += int((np.abs(geo[ok] - gt[ok]) > 0.01).any(-1).sum())
+            items.append(((meta["task"], meta["camera"]), rgb[t], rgb[j], gt.astype(np.float32), valid & unsaturated))
+        checked[1] += 1
+    if not items:
+        raise SystemExit(f"no episodes with seeds {seeds.start}..{seeds.stop} under {root}")
+    if checked[0]:
+        print(f"warning: {checked[0]} pixels where the re-derived {direction} motion/visibility disagrees with the stored one", file=sys.stderr)
+    return items
+
+
+def sim(args, extra):
+    lo, hi = (int(x) for x in args.seeds.split(".."))
+    seeds = range(lo, hi)
+    results = {}
+    for direction in args.directions:
+        items = sim_items(args.sim, seeds, direction)
+        accs = run_all(items, args, extra, epe_sums)
+        tasks = sorted({g[0] for g in accs[next(iter(accs))][0]})
+        cams = sorted({g[1] for g in accs[next(iter(accs))][0]})
+        side = items[0][1].shape[0]
+        label = "y(t, t+k) vs flow.npy" if direction == "fwd" else "y(t, t-k) vs flow_prev.npy"
+        print(f"\n## sim {args.sim.name} {side}x{side} {direction}: {label}, {len(items)} pairs from seeds {lo}..{hi}; "
+              "EPE px (visible / moving visible), pixel-weighted")
+        names = list(accs)
+        print("| | " + " | ".join(names) + " |")
+        print("|---" * (len(names) + 1) + "|")
+        rows = [(t, lambda g, t=t: g[0] == t) for t in tasks] + [(f"camera {c}", lambda g, c=c: g[1] == c) for c in cams]
+        rows.append(("**overall**", lambda g: True))
+        table = {}
+        for label_r, keep in rows:
+            cells = {n: pool(a, keep) for n, (a, _) in accs.items()}
+            table[label_r] = cells
+            print(f"| {label_r} | " + " | ".join(f"{c['all']:.3f} / {c['moving']:.3f}" for c in cells.values()) + " |")
+        print("| us/pair (median / min) | " + " | ".join(f"{us[0]:.0f} / {us[1]:.0f}" for _, us in accs.values()) + " |")
+        ov = table["**overall**"]
+        print(f"pixels: {ov[names[0]]['pixels']} visible, {ov[names[0]]['moving_pixels']} moving")
+        print_ratio({n: ({"overall": table["**overall**"][n]}, us) for n, (_, us) in accs.items()})
+        cells = {f"{g[0]}/{g[1]}": {n: pool(a, lambda x, g=g: x == g) for n, (a, _) in accs.items()} for g in accs[names[0]][0]}
+        results[direction] = {
+            "pairs": len(items),
+            "summary": table,
+            "cells": cells,
+            "us": {n: {"median_us": us[0], "min_us": us[1]} for n, (_, us) in accs.items()},
+        }
+    return results
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
+    ap.add_argument("--per-category", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=6)
+    ap.add_argument("--repeat", type=int, default=20, help="timed runs per pair")
+    ap.add_argument("--presets", nargs="+", default=["default", "fast", "ultrafast"], help="core presets, one row each")
+    ap.add_argument("--host", type=Path, default=REPO / "target/release/host")
+    ap.add_argument("--json", type=Path, help="also write the numbers here")
+    ap.add_argument("--only-core", action="store_true", help="skip OpenCV (for tuning the core)")
+    ap.add_argument("--save-pairs", type=Path, help="write the frame pairs/gt of each size as .npz here")
+    ap.add_argument("--sim", type=Path, help="evaluate on a recorded sim dataset instead (host/sim/DATASET.md)")
+    ap.add_argument("--seeds", default="0..5", help="sim: episode seeds LO..HI (held out from training)")
+    ap.add_argument("--directions", nargs="+", default=["fwd", "bwd"], choices=["fwd", "bwd"], help="sim: which motion")
+    args, extra = ap.parse_known_args()
+    extra = [e for e in extra if e != "--"]
+    cv2.setNumThreads(1)
+    results = sim(args, extra) if args.sim else synthetic(args, extra)
     if args.json:
-        args.json.write_text(json.dumps({str(k): {m: {"epe": st, "median_us": us[0], "min_us": us[1]} for m, (st, us) in v.items()} for k, v in results.items()}, indent=1))
+        args.json.write_text(json.dumps(results, indent=1))
     return 0
 
 

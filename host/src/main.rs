@@ -24,6 +24,8 @@ enum Cmd {
     Run(cli::run::Args),
     /// Success rates of a policy per task × camera over seeds.
     Eval(cli::eval::Args),
+    /// Label a video (folder of frames or GIF) and a caption as a dataset episode.
+    LabelVideo(cli::label_video::Args),
 }
 
 fn main() -> Result<()> {
@@ -33,5 +35,6 @@ fn main() -> Result<()> {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
         Cmd::Eval(a) => cli::eval::run(a),
+        Cmd::LabelVideo(a) => cli::label_video::run(a),
     }
 }

@@ -64,7 +64,6 @@ fn random_bad_inputs_never_panic() {
             steps_offset: if case % 4 == 0 { r.next_u64() as u32 } else { (r.next_u64() % 3) as u32 },
             train_timesteps: if case % 7 == 0 { r.next_u64() as u32 } else { 1000 },
             set_alpha_to_one: case % 2 == 1,
-            ..Default::default()
         };
         if let Ok(d) = Ddim::new(cfg) {
             let n = 1 + (r.next_u64() % 40) as usize;

@@ -7,6 +7,9 @@ use super::MAX_PATCH;
 use super::image::{sample, warp_block};
 
 const PATCH_PX: usize = MAX_PATCH * MAX_PATCH;
+/// How much better (grey levels² per pixel of mean-normalised SSD) zero motion must fit than
+/// the propagated starts to replace them.
+const ZERO_MARGIN: f32 = 1.0;
 /// A Gauss–Newton step shorter than this (pixels²) ends a patch's iterations.
 const CONVERGED: f32 = 1e-4;
 
@@ -44,6 +47,7 @@ impl Grid {
 #[derive(Clone, Copy)]
 pub(super) struct Search {
     pub iterations: usize,
+    pub zero_start: bool,
     pub gx: Grid,
     pub gy: Grid,
 }
@@ -167,10 +171,14 @@ impl Template {
         }
         let mut block = [0.0f32; (MAX_PATCH + 1) * (MAX_PATCH + 1)];
         let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-        for r in 0..=ph {
-            let row = clamp(y0 + r as isize, h) * w;
-            for c in 0..=P {
-                block[r * (P + 1) + c] = tg[row + clamp(x0 + c as isize, w)];
+        let mut cols = [0usize; MAX_PATCH + 1];
+        for (c, col) in cols[..=P].iter_mut().enumerate() {
+            *col = clamp(x0 + c as isize, w);
+        }
+        for (r, dst) in block.chunks_exact_mut(P + 1).take(ph + 1).enumerate() {
+            let row = tg.get(clamp(y0 + r as isize, h) * w..)?;
+            for (d, &c) in dst.iter_mut().zip(&cols[..=P]) {
+                *d = *row.get(c)?;
             }
         }
         self.kernel::<P>(&block[..(ph + 1) * (P + 1)], P + 1, ph, frac)
@@ -250,6 +258,13 @@ pub(super) fn search(
                 if r.cost < best.cost {
                     best = r;
                     start = cand;
+                }
+            }
+            if s.zero_start && start != (0.0, 0.0) {
+                let r = tp.residual(lv.tg, lv.w, lv.h, (fx, fy), (pw, ph), &mut buf);
+                if r.cost + ZERO_MARGIN * (tp.n as f32) < best.cost {
+                    best = r;
+                    start = (0.0, 0.0);
                 }
             }
 

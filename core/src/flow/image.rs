@@ -68,6 +68,40 @@ pub(super) fn sample(img: &[f32], w: usize, h: usize, x: f32, y: f32) -> f32 {
     a + fy * (b - a)
 }
 
+/// `out[p] = img(p + (u[p], v[p]))` for every pixel of a `w × h` image (bilinear, clamped to
+/// the border like [`sample`]).
+pub(super) fn warp_field(img: &[f32], w: usize, h: usize, u: &[f32], v: &[f32], out: &mut [f32]) {
+    // Sides ≤ MAX_SIDE: the i32 round trips are exact (and cheaper than usize ↔ f32).
+    let (xmax, ymax) = ((w as i32 - 1) as f32, (h as i32 - 1) as f32);
+    for y in 0..h {
+        let p0 = y * w;
+        let (ur, vr, or) = (&u[p0..p0 + w], &v[p0..p0 + w], &mut out[p0..p0 + w]);
+        let yf = y as i32 as f32;
+        let mut xf = 0.0f32;
+        for ((o, &du), &dv) in or.iter_mut().zip(ur).zip(vr) {
+            let (sx, sy) = (xf + du, yf + dv);
+            xf += 1.0;
+            // Strictly inside the last cell, the four taps exist without clamping; NaN fails
+            // the test and takes the clamped path.
+            *o = if sx >= 0.0 && sy >= 0.0 && sx < xmax && sy < ymax {
+                let (ix, iy) = (sx as i32, sy as i32);
+                let (fx, fy) = (sx - ix as f32, sy - iy as f32);
+                let i = iy as usize * w + ix as usize;
+                match (img.get(i..i + 2), img.get(i + w..i + w + 2)) {
+                    (Some(&[a0, a1]), Some(&[b0, b1])) => {
+                        let a = a0 + fx * (a1 - a0);
+                        let b = b0 + fx * (b1 - b0);
+                        a + fy * (b - a)
+                    }
+                    _ => sample(img, w, h, sx, sy),
+                }
+            } else {
+                sample(img, w, h, sx, sy)
+            };
+        }
+    }
+}
+
 /// Bilinear resampling of a `pw × ph` block of `img` (`w × h`) whose top-left pixel sits at
 /// `(x, y)` into `out` (row-major, `pw·ph` values). A translated block has one fractional
 /// offset, so the four weights are shared by every pixel; border pixels are clamped.

@@ -8,7 +8,8 @@
 //! 1. both frames → luma → 2×2 box pyramid;
 //! 2. coarse to fine, on each level: a grid of reference patches, each aligned to the target by
 //!    inverse-compositional Gauss–Newton on a translation (mean-normalised SSD), started from
-//!    the coarser level's field or a better-fitting neighbour (spatial propagation);
+//!    the coarser level's field, a better-fitting neighbour (spatial propagation) or, where it
+//!    fits clearly better, zero motion;
 //! 3. densification: per-pixel residual-weighted average of the covering patches' flows;
 //! 4. optional variational refinement of the dense field;
 //! 5. bilinear upsampling from the finest searched level to full resolution.
@@ -76,11 +77,17 @@ const fn max_patches(shape: ImageShape) -> usize {
     (shape.width / MIN_STRIDE + 2) * (shape.height / MIN_STRIDE + 2)
 }
 
+/// Working planes shared by the patch search (three full-size planes) and the refinement.
+const fn work_len(shape: ImageShape) -> usize {
+    let r = refine::scratch_len(shape.width, shape.height);
+    if r > 3 * shape.pixels() { r } else { 3 * shape.pixels() }
+}
+
 /// `f32` elements of the scratch buffer a [`DenseFlow`] for `shape` needs: two image pyramids,
-/// a flow pyramid (two channels), six full-size planes and the patch table. For 128×128 that
-/// is about 12 floats (48 bytes) per pixel.
+/// a flow pyramid (two channels), about eight full-size working planes and the patch table.
+/// For 128×128 that is about 14 floats (56 bytes) per pixel.
 pub const fn scratch_len(shape: ImageShape) -> usize {
-    4 * pyramid_len(shape) + 6 * shape.pixels() + 2 * max_patches(shape)
+    4 * pyramid_len(shape) + work_len(shape) + 2 * max_patches(shape)
 }
 
 /// Estimator settings. Every field is checked by [`DenseFlow::new`].
@@ -109,16 +116,22 @@ pub struct FlowConfig {
     pub refine_below: bool,
     /// Coarsest level that is refined: coarser levels only get the patch search.
     pub refine_max_level: usize,
+    /// Also offer every patch zero motion as a start, taken when it fits clearly better than
+    /// the propagated ones (by 1 grey level² per pixel of mean-normalised SSD): static regions
+    /// then drop motion smeared into them from a coarser level or a moving neighbour, while
+    /// textureless ones, where zero fits no better, keep the propagated field.
+    pub zero_start: bool,
 }
 
 impl FlowConfig {
     /// The default, for accuracy: patch search down to full resolution, refinement on every
-    /// level. On `models/flow_compare.py` its end-point error is ~0.75× OpenCV DIS "medium"'s
-    /// at 64 and 128 px, at about half its single-thread speed.
+    /// level. On `models/flow_compare.py` its end-point error is 0.72–0.74× OpenCV DIS
+    /// "medium"'s on the synthetic scenes and 0.87–1.0× on the simulator's ground truth
+    /// (0.84–0.93× on moving pixels), at 0.45–0.65× its single-thread speed.
     pub const DEFAULT: FlowConfig = FlowConfig {
         patch: 8,
         stride: 4,
-        iterations: 12,
+        iterations: 6,
         finest_level: 0,
         coarsest_side: 16,
         refine_outer: 1,
@@ -126,16 +139,18 @@ impl FlowConfig {
         smoothness: 2.0,
         refine_below: true,
         refine_max_level: MAX_LEVELS,
+        zero_start: true,
     };
 
-    /// About 2.5× faster than [`FlowConfig::DEFAULT`]: patches only down to half resolution,
-    /// refinement only at full resolution, with stronger smoothing. On `models/flow_compare.py`
-    /// about DIS "medium"'s error (1.1× on all pixels, 0.8–1.0× on moving ones) and speed.
-    pub const FAST: FlowConfig =
-        FlowConfig { finest_level: 1, refine_max_level: 0, smoothness: 10.0, ..FlowConfig::DEFAULT };
+    /// [`FlowConfig::DEFAULT`] with the patch search stopping at half resolution (the full
+    /// resolution field is the refined, doubled half-resolution one): about twice as fast. On
+    /// `models/flow_compare.py`: 0.96–1.03× DIS "medium"'s error on the synthetic scenes,
+    /// 1.05–1.22× on the simulator's (0.85–0.96× on moving pixels), at 1.0–1.5× its speed.
+    pub const FAST: FlowConfig = FlowConfig { finest_level: 1, ..FlowConfig::DEFAULT };
 
-    /// Patch search only (no refinement), down to half resolution: the cheapest setting, about
-    /// 2.7× DIS "medium"'s speed at 1.2–1.4× its error on `models/flow_compare.py`.
+    /// Patch search only (no refinement), down to half resolution: the cheapest setting. On
+    /// `models/flow_compare.py`: 2.0–3.5× DIS "medium"'s speed at 1.16–1.38× its error
+    /// (0.82–1.02× on the simulator's moving pixels).
     pub const ULTRAFAST: FlowConfig = FlowConfig { finest_level: 1, refine_outer: 0, ..FlowConfig::DEFAULT };
 
     fn validate(&self) -> Result<(), Error> {
@@ -269,7 +284,7 @@ impl<'a> DenseFlow<'a> {
         let (tp, rest) = rest.split_at_mut(p);
         let (fu, rest) = rest.split_at_mut(p);
         let (fv, rest) = rest.split_at_mut(p);
-        let (work, patches) = rest.split_at_mut(6 * n);
+        let (work, patches) = rest.split_at_mut(work_len(self.shape));
         let (dims, offs) = (&self.dims, &self.offs);
         let nl = levels(self.shape);
 
@@ -300,6 +315,7 @@ impl<'a> DenseFlow<'a> {
                 image::gradients(lv.rf, w, h, a, b);
                 let s = dis::Search {
                     iterations: cfg.iterations,
+                    zero_start: cfg.zero_start,
                     gx: dis::Grid::new(w, cfg.patch, cfg.stride),
                     gy: dis::Grid::new(h, cfg.patch, cfg.stride),
                 };
@@ -317,8 +333,8 @@ impl<'a> DenseFlow<'a> {
                 image::upsample_flow(cu, cv, cw, ch, u, v, w, h);
             }
             if cfg.refine_outer > 0 && l <= cfg.refine_max_level {
-                let sc = refine::Scratch { buf: &mut *work };
-                refine::refine(lv.rf, lv.tg, w, h, u, v, sc, cfg.refine_outer, cfg.refine_sweeps, cfg.smoothness);
+                let prm = refine::Params { outer: cfg.refine_outer, sweeps: cfg.refine_sweeps, alpha: cfg.smoothness };
+                refine::refine(lv.rf, lv.tg, w, h, u, v, work, prm);
             }
         }
 

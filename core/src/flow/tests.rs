@@ -1,4 +1,5 @@
 use super::*;
+use super::{dis, image, refine};
 use crate::config::{PROFILE_64, PROFILE_128};
 
 /// A smooth colour texture defined everywhere on the plane (so warps need no border handling):
@@ -272,4 +273,114 @@ fn noise_and_extreme_frames_stay_finite() {
             }
         }
     }
+}
+
+/// The pre-split refinement: plain red-black SOR over row-major planes, the definition the
+/// colour-split implementation must reproduce.
+#[allow(clippy::too_many_arguments)]
+fn refine_reference(
+    rf: &[f32],
+    tg: &[f32],
+    w: usize,
+    h: usize,
+    u: &mut [f32],
+    v: &mut [f32],
+    sweeps: usize,
+    alpha: f32,
+) {
+    let grad = |img: &[f32], x: usize, y: usize| {
+        let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let sx = if xr - xl == 2 { 0.5 } else { 1.0 };
+        let sy = if yd - yu == 2 { 0.5 } else { 1.0 };
+        (sx * (img[y * w + xr] - img[y * w + xl]), sy * (img[yd * w + x] - img[yu * w + x]))
+    };
+    let n = w * h;
+    let warped: Vec<f32> =
+        (0..n).map(|p| image::sample(tg, w, h, (p % w) as f32 + u[p], (p / w) as f32 + v[p])).collect();
+    let mut coef = vec![[0.0f32; 5]; n];
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            let ((rx, ry), (tx, ty)) = (grad(rf, x, y), grad(&warped, x, y));
+            let (ix, iy) = (0.5 * (rx + tx), 0.5 * (ry + ty));
+            let iz = warped[p] - rf[p];
+            let wd = 1.0 / (iz * iz + 1.0).sqrt();
+            let cnt = (x > 0) as u32 + (x + 1 < w) as u32 + (y > 0) as u32 + (y + 1 < h) as u32;
+            let ac = alpha * cnt as f32;
+            let (a11, a12, a22) = (wd * ix * ix + ac, wd * ix * iy, wd * iy * iy + ac);
+            let inv_det = 1.0 / (a11 * a22 - a12 * a12);
+            let iz0 = iz - ix * u[p] - iy * v[p];
+            coef[p] = [a22 * inv_det, -a12 * inv_det, a11 * inv_det, -wd * ix * iz0, -wd * iy * iz0];
+        }
+    }
+    for _ in 0..sweeps {
+        for colour in 0..2 {
+            for y in 0..h {
+                for x in ((y + colour) % 2..w).step_by(2) {
+                    let p = y * w + x;
+                    let (mut su, mut sv) = (0.0, 0.0);
+                    for (ok, q) in
+                        [(x > 0, p.wrapping_sub(1)), (x + 1 < w, p + 1), (y > 0, p.wrapping_sub(w)), (y + 1 < h, p + w)]
+                    {
+                        if ok {
+                            su += u[q];
+                            sv += v[q];
+                        }
+                    }
+                    let [i11, i12, i22, b1, b2] = coef[p];
+                    let (r1, r2) = (b1 + alpha * su, b2 + alpha * sv);
+                    u[p] += 1.6 * (i11 * r1 + i12 * r2 - u[p]);
+                    v[p] += 1.6 * (i12 * r1 + i22 * r2 - v[p]);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn split_colour_refinement_matches_plain_red_black() {
+    for (h, w) in [(64, 64), (37, 90), (2, 2), (1, 5), (5, 1), (7, 3), (3, 8)] {
+        let grey = |x: f32, y: f32| 0.299 * texture(x, y, 0) + 0.587 * texture(x, y, 1) + 0.114 * texture(x, y, 2);
+        let rf: Vec<f32> = (0..w * h).map(|p| grey((p % w) as f32, (p / w) as f32)).collect();
+        let tg: Vec<f32> = (0..w * h).map(|p| grey((p % w) as f32 - 1.3, (p / w) as f32 + 0.6)).collect();
+        let u0: Vec<f32> = (0..w * h).map(|p| 1.0 + 0.01 * (p % 7) as f32).collect();
+        let v0: Vec<f32> = (0..w * h).map(|p| -0.4 - 0.02 * (p % 5) as f32).collect();
+        let (mut ur, mut vr) = (u0.clone(), v0.clone());
+        refine_reference(&rf, &tg, w, h, &mut ur, &mut vr, 5, 2.0);
+        let (mut u, mut v) = (u0, v0);
+        let mut buf = vec![f32::NAN; refine::scratch_len(w, h)];
+        refine::refine(&rf, &tg, w, h, &mut u, &mut v, &mut buf, refine::Params { outer: 1, sweeps: 5, alpha: 2.0 });
+        let worst = ur.iter().chain(&vr).zip(u.iter().chain(&v)).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-5, "{h}x{w}: max |Δ| {worst}");
+    }
+}
+
+/// Patch flows of one search level over `rf`/`tg` (`w × w`) with every patch started at
+/// `init`.
+fn search_level(rf: &[f32], tg: &[f32], w: usize, init: (f32, f32), zero_start: bool) -> Vec<(f32, f32)> {
+    let (mut gx, mut gy) = (vec![0.0; w * w], vec![0.0; w * w]);
+    image::gradients(rf, w, w, &mut gx, &mut gy);
+    let lv = dis::Level { rf, tg, w, h: w };
+    let grid = dis::Grid::new(w, 8, 4);
+    let s = dis::Search { iterations: 6, zero_start, gx: grid, gy: grid };
+    let mut patches = vec![f32::NAN; 2 * grid.count * grid.count];
+    dis::search(&lv, (&gx, &gy), &s, |_, _| init, &mut patches);
+    patches.chunks_exact(2).map(|p| (p[0], p[1])).collect()
+}
+
+#[test]
+fn zero_start_drops_smeared_motion_only_where_zero_fits_better() {
+    let w = 32;
+    let textured: Vec<f32> = (0..w * w).map(|p| texture((3 * (p % w)) as f32, (3 * (p / w)) as f32, 0)).collect();
+    let init = (5.0, -4.0);
+    // A static textured scene started from a wrong (smeared) field: zero fits exactly.
+    let with = search_level(&textured, &textured, w, init, true);
+    assert!(with.iter().all(|&f| f == (0.0, 0.0)), "{with:?}");
+    let without = search_level(&textured, &textured, w, init, false);
+    assert!(without.iter().any(|&(u, v)| u.hypot(v) > 1.0), "{without:?}");
+    // A flat scene: zero fits no better than the propagated field, which is kept.
+    let flat = vec![100.0; w * w];
+    let kept = search_level(&flat, &flat, w, init, true);
+    assert!(kept.iter().all(|&f| f == init), "{kept:?}");
 }

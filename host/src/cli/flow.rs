@@ -81,10 +81,13 @@ pub struct CfgArgs {
     /// Coarsest refined level.
     #[arg(long)]
     pub refine_max_level: Option<usize>,
+    /// Offer every patch a zero-motion start (true/false).
+    #[arg(long)]
+    pub zero_start: Option<bool>,
 }
 
 impl CfgArgs {
-    fn config(&self) -> Result<FlowConfig> {
+    pub(crate) fn config(&self) -> Result<FlowConfig> {
         let d = match self.preset.as_str() {
             "default" => FlowConfig::DEFAULT,
             "fast" => FlowConfig::FAST,
@@ -102,6 +105,7 @@ impl CfgArgs {
             smoothness: self.smoothness.unwrap_or(d.smoothness),
             refine_below: self.refine_below.unwrap_or(d.refine_below),
             refine_max_level: self.refine_max_level.unwrap_or(d.refine_max_level),
+            zero_start: self.zero_start.unwrap_or(d.zero_start),
         })
     }
 }

@@ -3,5 +3,6 @@
 pub mod eval;
 pub mod flow;
 pub mod forecast;
+pub mod label_video;
 pub mod run;
 pub mod sim;
