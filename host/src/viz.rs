@@ -83,6 +83,30 @@ pub fn draw_arrows(img: &mut RgbImage, shape: ImageShape, d: &[(f32, f32)], scal
     }
 }
 
+/// The paper-style picture: the frame with motion arrows (every `stride` pixels) on the left,
+/// the colour wheel of the same field on the right, both upscaled by `scale`.
+pub fn frame_and_wheel(
+    shape: ImageShape,
+    frame: &[u8],
+    d: &[(f32, f32)],
+    scale: u32,
+    stride: usize,
+    max_mag: Option<f32>,
+) -> RgbImage {
+    let mut left = frame_image(shape, frame, scale);
+    draw_arrows(&mut left, shape, d, scale as f32, stride, 0.25);
+    let right = image::imageops::resize(
+        &flow_to_color(shape, d, max_mag),
+        left.width(),
+        left.height(),
+        image::imageops::FilterType::Nearest,
+    );
+    let mut canvas = RgbImage::new(left.width() * 2, left.height());
+    image::imageops::replace(&mut canvas, &left, 0, 0);
+    image::imageops::replace(&mut canvas, &right, i64::from(left.width()), 0);
+    canvas
+}
+
 /// An interleaved RGB frame as an image, upscaled by an integer factor (nearest).
 pub fn frame_image(shape: ImageShape, frame: &[u8], scale: u32) -> RgbImage {
     let s = scale.max(1);

@@ -148,17 +148,7 @@ pub fn run(a: Args) -> Result<()> {
     let mean = d.iter().map(|(x, y)| x.hypot(*y)).sum::<f32>() / d.len() as f32;
     let max = d.iter().map(|(x, y)| x.hypot(*y)).fold(0.0f32, f32::max);
     let scale = (512 / shape.width.max(shape.height)).max(1) as u32;
-    let mut left = viz::frame_image(shape, &fa, scale);
-    viz::draw_arrows(&mut left, shape, &d, scale as f32, (shape.width / 16).max(2), 0.25);
-    let right = image::imageops::resize(
-        &viz::flow_to_color(shape, &d, a.max_motion),
-        left.width(),
-        left.height(),
-        image::imageops::FilterType::Nearest,
-    );
-    let mut canvas = image::RgbImage::new(left.width() * 2, left.height());
-    image::imageops::replace(&mut canvas, &left, 0, 0);
-    image::imageops::replace(&mut canvas, &right, i64::from(left.width()), 0);
+    let canvas = viz::frame_and_wheel(shape, &fa, &d, scale, (shape.width / 16).max(2), a.max_motion);
     canvas.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
     println!("frames     {} -> {} ({}x{})", ra.display(), rb.display(), shape.width, shape.height);
     println!("flow       {us:.0} us (one call, includes first-touch of the scratch)");

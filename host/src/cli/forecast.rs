@@ -123,18 +123,7 @@ pub fn run(a: Args) -> Result<()> {
 
     let d = viz::decode_flow(shape, &flow);
     let mean_mag = d.iter().map(|(x, y)| x.hypot(*y)).sum::<f32>() / d.len() as f32;
-    let scale = 4;
-    let mut left = viz::frame_image(shape, &frame, scale);
-    viz::draw_arrows(&mut left, shape, &d, scale as f32, 8, 0.25);
-    let right = image::imageops::resize(
-        &viz::flow_to_color(shape, &d, None),
-        left.width(),
-        left.height(),
-        image::imageops::FilterType::Nearest,
-    );
-    let mut canvas = image::RgbImage::new(left.width() * 2, left.height());
-    image::imageops::replace(&mut canvas, &left, 0, 0);
-    image::imageops::replace(&mut canvas, &right, i64::from(left.width()), 0);
+    let canvas = viz::frame_and_wheel(shape, &frame, &d, 4, 8, None);
     canvas.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
 
     println!("model      {} ({}x{})", a.unet.display(), shape.width, shape.height);
