@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use ltm_sim::eval::{EvalConfig, evaluate, parse_seeds};
-use ltm_sim::render::parse_cameras;
-use ltm_sim::{Expert, Task};
+use ltm_sim::Expert;
+use ltm_sim::eval::{EvalConfig, evaluate};
 
 use super::run::check_policy;
+use super::sim::Selection;
 
 /// Arguments of `host eval`.
 #[derive(clap::Args, Debug)]
@@ -17,15 +17,8 @@ pub struct Args {
     /// Policy.
     #[arg(long, default_value = "expert")]
     pub policy: String,
-    /// Comma-separated task names, or `all`.
-    #[arg(long, default_value = "all")]
-    pub tasks: String,
-    /// Comma-separated camera names, or `all`.
-    #[arg(long, default_value = "all")]
-    pub cameras: String,
-    /// Seeds: `A..B` (B excluded), `A..=B`, `N` or a comma-separated list.
-    #[arg(long, default_value = "0..25")]
-    pub seeds: String,
+    #[command(flatten)]
+    pub select: Selection,
     /// Image side for policies that look at frames (64 or 128).
     #[arg(long, default_value_t = 64)]
     pub size: usize,
@@ -40,14 +33,8 @@ pub struct Args {
 /// Runs `host eval`.
 pub fn run(a: Args) -> Result<()> {
     check_policy(&a.policy)?;
-    let cfg = EvalConfig {
-        policy: a.policy.clone(),
-        tasks: Task::parse_list(&a.tasks)?,
-        cameras: parse_cameras(&a.cameras)?,
-        seeds: parse_seeds(&a.seeds)?,
-        size: a.size,
-        threads: a.threads,
-    };
+    let (tasks, cameras, seeds) = a.select.parse()?;
+    let cfg = EvalConfig { policy: a.policy.clone(), tasks, cameras, seeds, size: a.size, threads: a.threads };
     let start = std::time::Instant::now();
     let report = evaluate(&cfg, Expert::new)?;
     print!("{}", report.markdown());

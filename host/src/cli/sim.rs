@@ -10,6 +10,28 @@ use ltm_sim::eval::parse_seeds;
 use ltm_sim::render::parse_cameras;
 use ltm_sim::{ALL_TASKS, CAMERAS, Task};
 
+/// Which episodes a command runs: `--tasks`, `--cameras`, `--seeds` (shared by
+/// `host sim record` and `host eval`).
+#[derive(clap::Args, Debug)]
+pub struct Selection {
+    /// Comma-separated task names, or `all`.
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// Comma-separated camera names, or `all`.
+    #[arg(long, default_value = "all")]
+    pub cameras: String,
+    /// Seeds: `A..B` (B excluded), `A..=B`, `N` or a comma-separated list.
+    #[arg(long, default_value = "0..25")]
+    pub seeds: String,
+}
+
+impl Selection {
+    /// Parses the three lists: (tasks, cameras, seeds).
+    pub fn parse(&self) -> Result<(Vec<Task>, Vec<&'static str>, Vec<u64>)> {
+        Ok((Task::parse_list(&self.tasks)?, parse_cameras(&self.cameras)?, parse_seeds(&self.seeds)?))
+    }
+}
+
 /// Arguments of `host sim`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -33,15 +55,8 @@ pub struct RecordArgs {
     /// Dataset root directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Comma-separated task names, or `all`.
-    #[arg(long, default_value = "all")]
-    pub tasks: String,
-    /// Comma-separated camera names, or `all`.
-    #[arg(long, default_value = "all")]
-    pub cameras: String,
-    /// Seeds: `A..B` (B excluded), `A..=B`, `N` or a comma-separated list.
-    #[arg(long, default_value = "0..25")]
-    pub seeds: String,
+    #[command(flatten)]
+    pub select: Selection,
     /// Image side (64 or 128).
     #[arg(long, default_value_t = 64)]
     pub size: usize,
@@ -79,11 +94,12 @@ fn record(a: RecordArgs) -> Result<()> {
     if a.size != 64 && a.size != 128 {
         anyhow::bail!("--size must be 64 or 128 (the model profiles), got {}", a.size);
     }
+    let (tasks, cameras, seeds) = a.select.parse()?;
     let cfg = RecordConfig {
         root: a.out.clone(),
-        tasks: Task::parse_list(&a.tasks)?,
-        cameras: parse_cameras(&a.cameras)?,
-        seeds: parse_seeds(&a.seeds)?,
+        tasks,
+        cameras,
+        seeds,
         size: a.size,
         frame_stride: a.frame_stride,
         k_steps: a.k,
