@@ -30,6 +30,10 @@ pub enum Slot {
     Sample,
     /// The optical-flow scratch buffer ([`crate::flow::scratch_len`] elements).
     FlowScratch,
+    /// A depth image.
+    Depth,
+    /// A segmentation image.
+    Segmentation,
 }
 
 /// Which stage produced a non-finite value.
@@ -43,6 +47,8 @@ pub enum Stage {
     Sampler,
     /// The action head's output.
     ActionHead,
+    /// A sensor reading (depth, end-effector position).
+    Observation,
 }
 
 /// A model runner failed.
@@ -109,6 +115,8 @@ impl fmt::Display for Slot {
             Slot::Text => "text embedding",
             Slot::Sample => "diffusion sample",
             Slot::FlowScratch => "optical-flow scratch buffer",
+            Slot::Depth => "depth image",
+            Slot::Segmentation => "segmentation image",
         })
     }
 }
@@ -120,6 +128,7 @@ impl fmt::Display for Stage {
             Stage::Denoiser => "denoiser output",
             Stage::Sampler => "diffusion sample",
             Stage::ActionHead => "action head output",
+            Stage::Observation => "observation",
         })
     }
 }

@@ -26,12 +26,16 @@ compile_error!("feature `tract` needs `std` (it is enabled by `tract` in Cargo.t
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod camera;
 pub mod config;
+pub mod control;
 pub mod ddim;
 pub mod error;
 pub mod flow;
+pub mod ltm_h;
 pub mod model;
 pub mod motion;
+pub mod rigid;
 pub mod rng;
 pub mod scalar;
 pub mod system1;

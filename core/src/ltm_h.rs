@@ -1,0 +1,668 @@
+//! LTM-H: the hand-crafted System 1 for simulation (paper appendix "Hand-Crafted Mapping
+//! Functions", following AVDC, Ko et al. 2023): the forecast pixel motion ŷ(i, i+k) is lifted
+//! to 3D with the depth and segmentation of x_i and turned into an end-effector subgoal.
+//!
+//! At each forecast ([`ActionMapper::plan`]):
+//! 1. **Gripper.** Pixels whose segment is one of `gripper_ids`, on a grid, are lifted to
+//!    world points with the depth; their targets are the pixels moved by the decoded flow. A
+//!    translation fit ([`rigid::fit`], [`Motion::Translation`]) is the hand's displacement
+//!    over the k steps; the subgoal is `start.ee + displacement`.
+//! 2. **Objects.** Every other segment id ≥ 0 that is not in `static_ids` is an object; each
+//!    is fitted with [`Motion::Rigid`] on its own. The object that moves most (largest
+//!    displacement of its lifted points) is *the* object.
+//! 3. **Grasp or push.** The gripper closes (`grip = +1`) when that object is predicted to
+//!    move more than `object_moving_m` and the end effector is within `grasp_radius_m` of its
+//!    nearest lifted point; otherwise it opens (`−1`). Right after a close, the hand waits
+//!    `grip_settle_steps` steps so the fingers shut before it moves.
+//! 4. **Hidden gripper** (fewer than `min_points` gripper pixels, or no consensus): the hand
+//!    follows the moving object, `subgoal = ee + displacement of the object point nearest the
+//!    hand` (a hand that cannot be seen while an object moves is most likely holding or
+//!    pushing it; driving the fingertips onto that surface point itself would push into the
+//!    object). With no moving object the hand holds (`subgoal = ee`).
+//!
+//! At every step ([`ActionMapper::act`]) the action spreads the remaining way over the
+//! remaining steps, `gain · (subgoal − ee) / (action_scale · max(1, horizon − j))`, scaled
+//! down as a whole (direction kept) when a component exceeds 1, and asks for a new forecast
+//! when the subgoal is reached ([`Replan::Converged`]) or the hand stopped short of it
+//! ([`Replan::Stalled`]).
+//!
+//! Storage is fixed: at most [`MAX_POINTS`] lifted pixels per part (the grid stride grows
+//! until they fit) and [`MAX_OBJECTS`] object ids (further ids, in raster order, are ignored).
+
+use glam::{Vec2, Vec3};
+use half::f16;
+use heapless::{Deque, Vec as HVec};
+
+use crate::camera::Pinhole;
+use crate::config::{self, DEFAULT_REPLAN_EVERY};
+use crate::control::{Act, ActionMapper, Observation, Replan};
+use crate::error::{Error, Slot, Stage, check_len};
+use crate::motion;
+use crate::rigid::{self, FitError, MAX_POINTS, Motion, RansacConfig, RigidFit};
+use crate::scalar::all_finite;
+
+/// Most gripper segment ids.
+pub const MAX_GRIPPER_IDS: usize = 8;
+/// Most static segment ids.
+pub const MAX_STATIC_IDS: usize = 16;
+/// Most distinct object ids fitted per forecast.
+pub const MAX_OBJECTS: usize = 8;
+/// Longest stall window (steps).
+pub const MAX_STALL_STEPS: usize = 32;
+
+/// LTM-H settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LtmHConfig {
+    /// The camera the forecast, depth and segmentation come from (its size is the image shape).
+    pub camera: Pinhole,
+    /// Segment ids of the gripper (non-negative, at least one).
+    pub gripper_ids: HVec<i32, MAX_GRIPPER_IDS>,
+    /// Segment ids that are never objects (table, arm links, world); −1 (background) never is.
+    pub static_ids: HVec<i32, MAX_STATIC_IDS>,
+    /// Control steps the forecast spans (k).
+    pub horizon: usize,
+    /// Metres the position target moves per unit action per control step.
+    pub action_scale: f32,
+    /// Grid spacing (pixels) of the sampled pixels; grows by itself when a part has more than
+    /// [`MAX_POINTS`] of them.
+    pub sample_stride: usize,
+    /// Fewest lifted pixels a part needs to be fitted (3..=[`MAX_POINTS`]).
+    pub min_points: usize,
+    /// RANSAC settings of every fit.
+    pub ransac: RansacConfig,
+    /// Subgoal reached below this distance (m).
+    pub converge_m: f32,
+    /// Stall window (steps, 1..=[`MAX_STALL_STEPS`]).
+    pub stall_steps: usize,
+    /// The hand stalled when it moved less than this over the window (m).
+    pub stall_m: f32,
+    /// Grasp only when the end effector is this close to the object (m).
+    pub grasp_radius_m: f32,
+    /// An object moves when some lifted point of it is predicted to move further (m).
+    pub object_moving_m: f32,
+    /// Proportional gain on the remaining way (> 0).
+    pub gain: f32,
+    /// Steps to hold still after the gripper was told to close.
+    pub grip_settle_steps: usize,
+}
+
+impl LtmHConfig {
+    /// Defaults for `camera`, with no ids set.
+    pub fn new(camera: Pinhole) -> Self {
+        LtmHConfig {
+            camera,
+            gripper_ids: HVec::new(),
+            static_ids: HVec::new(),
+            horizon: DEFAULT_REPLAN_EVERY,
+            action_scale: 0.01,
+            sample_stride: 1,
+            min_points: 4,
+            ransac: RansacConfig { threshold_px: 1.5, ..RansacConfig::default() },
+            converge_m: 0.004,
+            stall_steps: 4,
+            stall_m: 0.001,
+            grasp_radius_m: 0.04,
+            object_moving_m: 0.01,
+            gain: 1.0,
+            grip_settle_steps: 3,
+        }
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.camera.validate()?;
+        config::validate_shape(self.camera.shape())?;
+        if self.gripper_ids.is_empty() || self.gripper_ids.iter().any(|&id| id < 0) {
+            return Err(Error::Config("ltm_h: gripper_ids must be non-empty and non-negative"));
+        }
+        if self.horizon == 0 || self.sample_stride == 0 {
+            return Err(Error::Config("ltm_h: horizon and sample_stride must be ≥ 1"));
+        }
+        if !(3..=MAX_POINTS).contains(&self.min_points) {
+            return Err(Error::Config("ltm_h: min_points must be in 3..=MAX_POINTS"));
+        }
+        if !(1..=MAX_STALL_STEPS).contains(&self.stall_steps) {
+            return Err(Error::Config("ltm_h: stall_steps must be in 1..=MAX_STALL_STEPS"));
+        }
+        let positive = [self.action_scale, self.converge_m, self.gain];
+        let non_negative = [self.stall_m, self.grasp_radius_m, self.object_moving_m];
+        if !positive.iter().all(|v| v.is_finite() && *v > 0.0)
+            || !non_negative.iter().all(|v| v.is_finite() && *v >= 0.0)
+        {
+            return Err(Error::Config(
+                "ltm_h: action_scale, converge_m, gain must be > 0; stall_m, grasp_radius_m, object_moving_m ≥ 0",
+            ));
+        }
+        self.ransac.validate()
+    }
+
+    fn is_object(&self, id: i32) -> bool {
+        id >= 0 && !self.gripper_ids.contains(&id) && !self.static_ids.contains(&id)
+    }
+}
+
+/// Where the subgoal of a plan came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubgoalSource {
+    /// The gripper's own fitted motion.
+    Gripper,
+    /// The gripper was not found; the hand follows the moving object.
+    Object,
+    /// Neither: the hand holds where it is.
+    Hold,
+}
+
+/// The predicted motion of the object that moves most.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectMotion {
+    /// Its segment id.
+    pub id: i32,
+    /// Its rigid motion over the forecast.
+    pub fit: RigidFit,
+    /// Largest displacement of its lifted points (m).
+    pub moved_m: f32,
+    /// Its lifted point nearest the end effector (world, m).
+    pub nearest: Vec3,
+    /// Distance from the end effector to `nearest` (m).
+    pub ee_distance_m: f32,
+}
+
+/// What [`ActionMapper::plan`] decided for the current forecast.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// End-effector target for the end of the forecast (world, m).
+    pub subgoal: Vec3,
+    /// Gripper command: +1 close, −1 open.
+    pub grip: f32,
+    /// Where `subgoal` came from.
+    pub source: SubgoalSource,
+    /// The gripper's fitted translation, when it was found.
+    pub gripper: Option<RigidFit>,
+    /// The object that moves most, when any object was fitted.
+    pub object: Option<ObjectMotion>,
+    /// Steps (from `j = 0`) the hand holds still for the gripper to close.
+    pub settle_steps: usize,
+}
+
+/// The LTM-H action mapping. Holds its point buffers; allocates nothing.
+#[derive(Debug)]
+pub struct LtmH {
+    cfg: LtmHConfig,
+    points: HVec<Vec3, MAX_POINTS>,
+    targets: HVec<Vec2, MAX_POINTS>,
+    plan: Option<Plan>,
+    history: Deque<Vec3, { MAX_STALL_STEPS + 1 }>,
+    grip: f32,
+}
+
+impl LtmH {
+    /// A mapper for a validated `cfg`. The gripper starts open.
+    pub fn new(cfg: LtmHConfig) -> Result<Self, Error> {
+        cfg.validate()?;
+        Ok(LtmH { cfg, points: HVec::new(), targets: HVec::new(), plan: None, history: Deque::new(), grip: -1.0 })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LtmHConfig {
+        &self.cfg
+    }
+
+    /// The plan of the current forecast (`None` before the first).
+    pub fn last_plan(&self) -> Option<&Plan> {
+        self.plan.as_ref()
+    }
+
+    /// Forgets the plan and the stall history and opens the gripper (a new episode).
+    pub fn reset(&mut self) {
+        self.plan = None;
+        self.history.clear();
+        self.grip = -1.0;
+    }
+
+    /// Lifts the grid pixels whose segment satisfies `part` into `points`/`targets`.
+    fn collect(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], part: impl Fn(i32) -> bool) {
+        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
+        let n = w * h;
+        // nothing is seen nearer than 1 mm; such depths would lift behind the camera
+        let valid = |p: usize| part(seg[p]) && depth[p] > 1e-3;
+        let mut stride = self.cfg.sample_stride;
+        while grid(w, h, stride).filter(|&(c, r)| valid(r * w + c)).count() > MAX_POINTS {
+            stride += 1;
+        }
+        self.points.clear();
+        self.targets.clear();
+        for (c, r) in grid(w, h, stride) {
+            let p = r * w + c;
+            if !valid(p) {
+                continue;
+            }
+            let (u, v) = (c as f32 + 0.5, r as f32 + 0.5);
+            let x = self.cfg.camera.unproject(u, v, depth[p]);
+            let du = motion::decode(flow[p].to_f32(), w);
+            let dv = motion::decode(flow[n + p].to_f32(), h);
+            // capacity was ensured by the stride above
+            if self.points.push(x).is_err() || self.targets.push(Vec2::new(u + du, v + dv)).is_err() {
+                break;
+            }
+        }
+    }
+
+    /// Fits the collected points; `None` when there are too few or no motion explains them.
+    fn fit_collected(&self, motion: Motion) -> Result<Option<RigidFit>, Error> {
+        if self.points.len() < self.cfg.min_points {
+            return Ok(None);
+        }
+        match rigid::fit(&self.cfg.camera, &self.points, &self.targets, motion, &self.cfg.ransac) {
+            Ok(f) => Ok(Some(f)),
+            Err(FitError::TooFewPoints { .. } | FitError::Degenerate | FitError::NoConsensus) => Ok(None),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    fn most_moving_object(
+        &mut self,
+        flow: &[f16],
+        depth: &[f32],
+        seg: &[i32],
+        ee: Vec3,
+    ) -> Result<Option<ObjectMotion>, Error> {
+        let mut ids: HVec<i32, MAX_OBJECTS> = HVec::new();
+        for &id in seg {
+            if self.cfg.is_object(id) && !ids.contains(&id) && ids.push(id).is_err() {
+                break;
+            }
+        }
+        let mut best: Option<ObjectMotion> = None;
+        for &id in &ids {
+            self.collect(flow, depth, seg, |s| s == id);
+            let Some(fit) = self.fit_collected(Motion::Rigid)? else { continue };
+            let moved_m = self.points.iter().map(|&x| fit.displacement(x).length()).fold(0.0f32, f32::max);
+            let mut nearest = (Vec3::ZERO, f32::INFINITY);
+            for &x in &self.points {
+                let d = x.distance(ee);
+                if d < nearest.1 {
+                    nearest = (x, d);
+                }
+            }
+            let cand = ObjectMotion { id, fit, moved_m, nearest: nearest.0, ee_distance_m: nearest.1 };
+            if best.is_none_or(|b| cand.moved_m > b.moved_m) {
+                best = Some(cand);
+            }
+        }
+        Ok(best)
+    }
+}
+
+/// Grid pixels `(col, row)` at spacing `stride`, offset to the cell centres.
+fn grid(w: usize, h: usize, stride: usize) -> impl Iterator<Item = (usize, usize)> {
+    let o = (stride - 1) / 2;
+    (o..h).step_by(stride).flat_map(move |r| (o..w).step_by(stride).map(move |c| (c, r)))
+}
+
+impl ActionMapper for LtmH {
+    fn plan(&mut self, forecast: &[f16], start: &Observation<'_>) -> Result<(), Error> {
+        let shape = self.cfg.camera.shape();
+        check_len(Slot::Forecast, config::flow_len(shape), forecast.len())?;
+        let (Some(depth), Some(seg)) = (start.depth, start.seg) else {
+            return Err(Error::Config("LTM-H needs depth and segmentation"));
+        };
+        start.validate(shape)?;
+        if !all_finite(forecast) {
+            return Err(Error::NonFinite(Stage::Input));
+        }
+        let ee = Vec3::from_array(start.ee);
+
+        let gripper_ids = self.cfg.gripper_ids.clone();
+        self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s));
+        let gripper = self.fit_collected(Motion::Translation)?;
+        let object = self.most_moving_object(forecast, depth, seg, ee)?;
+
+        let moving = object.filter(|o| o.moved_m > self.cfg.object_moving_m);
+        let grip = if moving.is_some_and(|o| o.ee_distance_m <= self.cfg.grasp_radius_m) { 1.0 } else { -1.0 };
+        let (subgoal, source) = match (gripper, moving) {
+            (Some(g), _) => (ee + g.translation, SubgoalSource::Gripper),
+            (None, Some(o)) => (ee + o.fit.displacement(o.nearest), SubgoalSource::Object),
+            (None, None) => (ee, SubgoalSource::Hold),
+        };
+        let settle_steps = if grip > 0.0 && self.grip < 0.0 { self.cfg.grip_settle_steps } else { 0 };
+        self.grip = grip;
+        self.history.clear();
+        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps });
+        Ok(())
+    }
+
+    fn act(&mut self, _forecast: &[f16], _start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
+        let Some(plan) = self.plan else {
+            return Err(Error::Config("LTM-H: act before plan"));
+        };
+        if !current.ee.iter().all(|v| v.is_finite()) {
+            return Err(Error::NonFinite(Stage::Observation));
+        }
+        let ee = Vec3::from_array(current.ee);
+        let rest = plan.subgoal - ee;
+        if j < plan.settle_steps {
+            self.history.clear();
+            return Ok(Act { action: [0.0, 0.0, 0.0, plan.grip], replan: None });
+        }
+        if self.history.len() > self.cfg.stall_steps {
+            self.history.pop_front();
+        }
+        // the window holds at most stall_steps + 1 ≤ capacity entries
+        let _ = self.history.push_back(ee);
+        let steps_left = self.cfg.horizon.saturating_sub(j).max(1) as f32;
+        let mut a = rest * (self.cfg.gain / (self.cfg.action_scale * steps_left));
+        let peak = a.abs().max_element();
+        if peak > 1.0 {
+            a /= peak;
+        }
+        let replan = if rest.length() < self.cfg.converge_m {
+            Some(Replan::Converged)
+        } else if self.history.len() > self.cfg.stall_steps
+            && self.history.front().is_some_and(|old| old.distance(ee) < self.cfg.stall_m)
+        {
+            Some(Replan::Stalled)
+        } else {
+            None
+        };
+        Ok(Act { action: [a.x, a.y, a.z, plan.grip], replan })
+    }
+    fn reset(&mut self) {
+        LtmH::reset(self);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Mat3;
+
+    const W: usize = 64;
+    const N: usize = W * W;
+    const TABLE: i32 = 0;
+    const ARM: i32 = 3;
+    const HAND: i32 = 5;
+    const FINGER: i32 = 6;
+    const BLOCK: i32 = 7;
+
+    fn top_camera() -> Pinhole {
+        // MuJoCo identity orientation looks down −z; image up is world +y
+        Pinhole::from_mujoco(W, W, 64.0, 64.0, 32.0, 32.0, [0.0, 0.4, 1.0], [1., 0., 0., 0., 1., 0., 0., 0., 1.])
+            .unwrap()
+    }
+
+    fn oblique_camera() -> Pinhole {
+        let (eye, at) = (Vec3::new(0.3, -0.3, 0.8), Vec3::new(0.0, 0.4, 0.1));
+        let z = (at - eye).normalize();
+        let x = z.cross(Vec3::Z).normalize();
+        let cam = Pinhole {
+            fx: 70.0,
+            fy: 70.0,
+            cx: 32.0,
+            cy: 32.0,
+            width: W,
+            height: W,
+            world_from_cv: Mat3::from_cols(x, z.cross(x), z),
+            position: eye,
+        };
+        cam.validate().unwrap();
+        cam
+    }
+
+    fn config(camera: Pinhole) -> LtmHConfig {
+        let mut c = LtmHConfig::new(camera);
+        c.gripper_ids.extend([HAND, FINGER]);
+        c.static_ids.extend([TABLE, ARM]);
+        c
+    }
+
+    /// A synthetic view: segment ids and depths, everything else the table at `table_depth`.
+    struct Scene {
+        seg: [i32; N],
+        depth: [f32; N],
+        rgb: [u8; 3 * N],
+    }
+
+    impl Scene {
+        fn new(table_depth: f32) -> Self {
+            Scene { seg: [TABLE; N], depth: [table_depth; N], rgb: [0; 3 * N] }
+        }
+        /// Paints `[c0, c1) × [r0, r1)` with `id` at `depth`.
+        fn rect(&mut self, id: i32, (c0, c1): (usize, usize), (r0, r1): (usize, usize), depth: f32) {
+            for r in r0..r1 {
+                for c in c0..c1 {
+                    self.seg[r * W + c] = id;
+                    self.depth[r * W + c] = depth;
+                }
+            }
+        }
+        fn obs(&self, ee: Vec3) -> Observation<'_> {
+            Observation { rgb: &self.rgb, depth: Some(&self.depth), seg: Some(&self.seg), ee: ee.to_array() }
+        }
+        /// The centroid of the lifted pixels of `id`.
+        fn centroid(&self, cam: &Pinhole, id: i32) -> Vec3 {
+            let (mut s, mut n) = (Vec3::ZERO, 0.0);
+            for p in (0..N).filter(|&p| self.seg[p] == id) {
+                s += cam.unproject((p % W) as f32 + 0.5, (p / W) as f32 + 0.5, self.depth[p]);
+                n += 1.0;
+            }
+            s / n
+        }
+        /// Zero-motion flow, except that the pixels of `ids` show their points moved by `d`.
+        fn flow(&self, cam: &Pinhole, ids: &[i32], d: Vec3) -> [f16; 2 * N] {
+            let mut f = [f16::from_f32(motion::ZERO_MOTION); 2 * N];
+            for p in (0..N).filter(|&p| ids.contains(&self.seg[p])) {
+                let uv = Vec2::new((p % W) as f32 + 0.5, (p / W) as f32 + 0.5);
+                let x = cam.unproject(uv.x, uv.y, self.depth[p]);
+                let (to, _) = cam.project(x + d).unwrap();
+                f[p] = f16::from_f32(motion::encode(to.x - uv.x, W));
+                f[N + p] = f16::from_f32(motion::encode(to.y - uv.y, W));
+            }
+            f
+        }
+    }
+
+    /// A gripper (hand + fingers) around column 30, row 30, 0.8 m from the top camera, and a
+    /// block at columns 44..48.
+    fn top_scene() -> Scene {
+        let mut s = Scene::new(1.0);
+        s.rect(ARM, (28, 34), (0, 27), 0.7);
+        s.rect(HAND, (27, 35), (27, 31), 0.8);
+        s.rect(FINGER, (27, 29), (31, 34), 0.82);
+        s.rect(FINGER, (33, 35), (31, 34), 0.82);
+        s.rect(BLOCK, (44, 48), (40, 44), 0.96);
+        s
+    }
+
+    fn act_at(m: &mut LtmH, f: &[f16], s: &Scene, ee: Vec3, j: usize) -> Act {
+        m.act(f, &s.rgb, &s.obs(ee), j).unwrap()
+    }
+
+    #[test]
+    fn recovers_the_gripper_displacement_and_acts_towards_it() {
+        let cam = top_camera();
+        let s = top_scene();
+        let d = Vec3::new(0.03, -0.02, 0.0);
+        let ee = s.centroid(&cam, HAND) - Vec3::new(0.0, 0.0, 0.06);
+        let f = s.flow(&cam, &[HAND, FINGER], d);
+        let mut m = LtmH::new(config(cam)).unwrap();
+        m.plan(&f, &s.obs(ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!(p.source, SubgoalSource::Gripper);
+        assert!((p.subgoal - (ee + d)).length() < 3e-3, "subgoal {} vs {}", p.subgoal, ee + d);
+        assert_eq!(p.grip, -1.0, "the block does not move");
+        assert_eq!(p.object.map(|o| o.id), Some(BLOCK));
+        assert!(p.object.unwrap().moved_m < 1e-3);
+        let a = act_at(&mut m, &f, &s, ee, 0);
+        let dir = Vec3::new(a.action[0], a.action[1], a.action[2]);
+        // the whole way over the horizon: d / (0.01 m · 10 steps)
+        assert!((dir - d / 0.1).length() < 0.05, "action {dir}");
+        assert_eq!(a.replan, None);
+        assert_eq!(a.action[3], -1.0);
+    }
+
+    #[test]
+    fn recovers_a_3d_displacement_from_an_oblique_camera() {
+        let cam = oblique_camera();
+        let mut s = Scene::new(1.1);
+        s.rect(HAND, (26, 34), (24, 30), 0.85);
+        s.rect(FINGER, (26, 29), (30, 34), 0.9);
+        s.rect(FINGER, (31, 34), (30, 34), 0.9);
+        let d = Vec3::new(-0.02, 0.015, 0.04);
+        let ee = Vec3::new(0.0, 0.4, 0.1);
+        let mut f = s.flow(&cam, &[HAND, FINGER], d);
+        // every fifth hand pixel's forecast is off by 5 px: RANSAC leaves them out
+        for p in (0..N).filter(|&p| s.seg[p] == HAND).step_by(5) {
+            f[p] = f16::from_f32(f[p].to_f32() + motion::encode(5.0, W) - 0.5);
+        }
+        let mut m = LtmH::new(config(cam)).unwrap();
+        m.plan(&f, &s.obs(ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert!((p.subgoal - (ee + d)).length() < 3e-3, "subgoal {} vs {}", p.subgoal, ee + d);
+        assert_eq!(p.object, None);
+        let g = p.gripper.unwrap();
+        assert_eq!(g.inliers, 8 * 6 + 2 * 3 * 4 - 10, "the 10 corrupted pixels are outliers");
+    }
+
+    #[test]
+    fn grasps_when_the_object_moves_near_the_hand_and_pushes_otherwise() {
+        let cam = top_camera();
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 35), (27, 31), 0.8);
+        s.rect(FINGER, (27, 29), (31, 34), 0.9);
+        s.rect(FINGER, (33, 35), (31, 34), 0.9);
+        s.rect(BLOCK, (29, 33), (31, 34), 0.95);
+        let block = s.centroid(&cam, BLOCK);
+        let d = Vec3::new(0.0, 0.02, 0.05);
+        let f = s.flow(&cam, &[HAND, FINGER, BLOCK], d);
+        let mut m = LtmH::new(config(cam)).unwrap();
+        m.plan(&f, &s.obs(block)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!(p.grip, 1.0);
+        assert!(p.object.unwrap().moved_m > 0.04, "{:?}", p.object);
+        assert_eq!(p.settle_steps, 3);
+        // the fingers close before the hand moves, without a stall signal
+        for j in 0..3 {
+            assert_eq!(act_at(&mut m, &f, &s, block, j), Act { action: [0.0, 0.0, 0.0, 1.0], replan: None });
+        }
+        let a = act_at(&mut m, &f, &s, block, 3);
+        assert!(a.action[2] > 0.3 && a.action[3] == 1.0, "{a:?}");
+        // a second plan while holding does not wait again
+        m.plan(&f, &s.obs(block)).unwrap();
+        assert_eq!(m.last_plan().unwrap().settle_steps, 0);
+
+        // the same motion with the hand 10 cm away: push with an open gripper
+        m.reset();
+        m.plan(&f, &s.obs(block + Vec3::new(0.1, 0.0, 0.0))).unwrap();
+        assert_eq!(m.last_plan().unwrap().grip, -1.0);
+    }
+
+    #[test]
+    fn follows_the_object_when_the_gripper_is_hidden_else_holds() {
+        let cam = top_camera();
+        let mut s = Scene::new(1.0);
+        s.rect(BLOCK, (30, 36), (30, 36), 0.9);
+        let ee = s.centroid(&cam, BLOCK) + Vec3::new(0.0, 0.0, 0.01);
+        let d = Vec3::new(0.02, 0.01, 0.0);
+        let mut m = LtmH::new(config(cam)).unwrap();
+        m.plan(&s.flow(&cam, &[BLOCK], d), &s.obs(ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!((p.source, p.grip, p.gripper), (SubgoalSource::Object, 1.0, None));
+        assert!((p.subgoal - (ee + d)).length() < 5e-3, "subgoal {} vs {}", p.subgoal, ee + d);
+
+        m.plan(&s.flow(&cam, &[], Vec3::ZERO), &s.obs(ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!((p.source, p.subgoal, p.grip), (SubgoalSource::Hold, ee, -1.0));
+    }
+
+    #[test]
+    fn missing_depth_or_segmentation_is_a_named_error() {
+        let s = top_scene();
+        let f = [f16::from_f32(0.5); 2 * N];
+        let mut m = LtmH::new(config(top_camera())).unwrap();
+        let want = Err(Error::Config("LTM-H needs depth and segmentation"));
+        assert_eq!(m.plan(&f, &Observation { depth: None, ..s.obs(Vec3::ZERO) }), want);
+        assert_eq!(m.plan(&f, &Observation { seg: None, ..s.obs(Vec3::ZERO) }), want);
+        assert!(matches!(m.plan(&f[1..], &s.obs(Vec3::ZERO)), Err(Error::Length { slot: Slot::Forecast, .. })));
+        assert_eq!(m.act(&f, &s.rgb, &s.obs(Vec3::ZERO), 0), Err(Error::Config("LTM-H: act before plan")));
+    }
+
+    #[test]
+    fn nan_in_the_flow_or_the_observation_is_an_error_not_a_panic() {
+        let cam = top_camera();
+        let mut s = top_scene();
+        let mut f = s.flow(&cam, &[HAND, FINGER], Vec3::new(0.01, 0.0, 0.0));
+        f[N + 29 * W + 30] = f16::NAN;
+        let mut m = LtmH::new(config(cam)).unwrap();
+        assert_eq!(m.plan(&f, &s.obs(Vec3::ZERO)), Err(Error::NonFinite(Stage::Input)));
+        f[N + 29 * W + 30] = f16::from_f32(0.5);
+        s.depth[100] = f32::NAN;
+        assert_eq!(m.plan(&f, &s.obs(Vec3::ZERO)), Err(Error::NonFinite(Stage::Observation)));
+        s.depth[100] = 1.0;
+        m.plan(&f, &s.obs(Vec3::ZERO)).unwrap();
+        let bad = Observation { ee: [0.0, f32::NAN, 0.0], ..s.obs(Vec3::ZERO) };
+        assert_eq!(m.act(&f, &s.rgb, &bad, 1), Err(Error::NonFinite(Stage::Observation)));
+    }
+
+    #[test]
+    fn convergence_and_stall_ask_for_a_new_forecast() {
+        let cam = top_camera();
+        let s = top_scene();
+        let d = Vec3::new(0.05, 0.0, 0.0);
+        let ee = Vec3::new(0.0, 0.4, 0.15);
+        let f = s.flow(&cam, &[HAND, FINGER], d);
+        let mut m = LtmH::new(config(cam)).unwrap();
+        m.plan(&f, &s.obs(ee)).unwrap();
+        let goal = m.last_plan().unwrap().subgoal;
+        // moving steadily: no signal; at the subgoal: converged
+        for j in 0..5 {
+            let a = act_at(&mut m, &f, &s, ee + d * (j as f32 / 10.0), j);
+            assert_eq!(a.replan, None, "step {j}");
+        }
+        assert_eq!(act_at(&mut m, &f, &s, goal + Vec3::splat(0.001), 5).replan, Some(Replan::Converged));
+        // blocked 5 cm short: stalled once the window (4 steps) has passed
+        m.plan(&f, &s.obs(ee)).unwrap();
+        let signals: [Option<Replan>; 6] = core::array::from_fn(|j| act_at(&mut m, &f, &s, ee, j).replan);
+        assert_eq!(signals, [None, None, None, None, Some(Replan::Stalled), Some(Replan::Stalled)]);
+        // late in the horizon the remaining way is asked for at once, within the action range
+        let a = act_at(&mut m, &f, &s, ee, 20);
+        assert!((a.action[0] - 1.0).abs() < 1e-6 && a.action[1].abs() < 0.1, "{a:?}");
+    }
+
+    #[test]
+    fn same_input_same_plan() {
+        let cam = top_camera();
+        let s = top_scene();
+        let f = s.flow(&cam, &[HAND, FINGER, BLOCK], Vec3::new(0.01, 0.02, 0.0));
+        let run = || {
+            let mut m = LtmH::new(config(cam)).unwrap();
+            m.plan(&f, &s.obs(Vec3::new(0.0, 0.4, 0.2))).unwrap();
+            *m.last_plan().unwrap()
+        };
+        assert_eq!(run(), run());
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let ok = config(top_camera());
+        assert!(ok.validate().is_ok());
+        let mut c = ok.clone();
+        c.gripper_ids.clear();
+        assert!(LtmH::new(c).is_err());
+        let mut c = ok.clone();
+        c.gripper_ids[0] = -1;
+        assert!(c.validate().is_err());
+        for bad in [
+            LtmHConfig { horizon: 0, ..ok.clone() },
+            LtmHConfig { gain: f32::NAN, ..ok.clone() },
+            LtmHConfig { stall_steps: MAX_STALL_STEPS + 1, ..ok.clone() },
+            LtmHConfig { min_points: 2, ..ok.clone() },
+            LtmHConfig { action_scale: 0.0, ..ok.clone() },
+            LtmHConfig { ransac: RansacConfig { iterations: 0, ..ok.ransac }, ..ok.clone() },
+        ] {
+            assert!(matches!(bad.validate(), Err(Error::Config(_))), "{bad:?}");
+        }
+        let mut big = ok.camera;
+        big.width = 200;
+        assert!(LtmHConfig { camera: big, ..ok }.validate().is_err());
+    }
+}
