@@ -303,6 +303,10 @@ impl Env {
     pub fn joint_q(&self, name: &str) -> Result<f64> {
         Ok(self.data.qpos()[self.joint_qadr(name)?])
     }
+    /// Id of body `name` (its value in segmentation images).
+    pub fn body_id(&self, name: &str) -> Result<usize> {
+        lookup(&self.names.bodies, "body", name)
+    }
     /// World position of body `name`.
     pub fn body_pos(&self, name: &str) -> Result<[f64; 3]> {
         Ok(self.data.xpos()[lookup(&self.names.bodies, "body", name)?])

@@ -9,6 +9,17 @@ use crate::gtflow::Pose;
 use crate::render::{Frame, Renderer, camera_id};
 use crate::tasks::Task;
 
+/// What a policy measured over one episode (`host eval` aggregates it).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PolicyStats {
+    /// Latency of every System-2 call (ms).
+    pub system2_ms: Vec<f64>,
+    /// Latency of every System-1 call (ms).
+    pub system1_ms: Vec<f64>,
+    /// Control steps that held because of a fault, with the reason.
+    pub faults: Vec<(usize, String)>,
+}
+
 /// Something that picks actions.
 pub trait Policy {
     /// Whether [`Policy::act`] wants the camera frame of every control step (then the runner
@@ -20,6 +31,10 @@ pub trait Policy {
     /// view when [`Policy::needs_frames`] (and a renderer was given). An error ends the
     /// episode as failed.
     fn act(&mut self, env: &Env, frame: Option<&Frame>) -> Result<[f32; 4]>;
+    /// Latencies and faults of the episode so far (`None`: the policy measures nothing).
+    fn stats(&self) -> Option<PolicyStats> {
+        None
+    }
 }
 
 impl Policy for Expert {

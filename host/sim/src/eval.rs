@@ -55,6 +55,32 @@ pub struct EpisodeResult {
     pub reason: Option<String>,
     /// Control steps taken.
     pub steps: usize,
+    /// System-2 calls.
+    #[serde(default)]
+    pub system2_calls: usize,
+    /// Median System-2 latency (ms), when the policy measures it.
+    #[serde(default)]
+    pub system2_ms: Option<f64>,
+    /// Median System-1 latency (ms), when the policy measures it.
+    #[serde(default)]
+    pub system1_ms: Option<f64>,
+    /// Steps that held because of a fault.
+    #[serde(default)]
+    pub faults: usize,
+    /// The first fault's reason.
+    #[serde(default)]
+    pub first_fault: Option<String>,
+}
+
+/// Median of `v` (`None` when empty).
+pub fn median(v: &[f64]) -> Option<f64> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return None;
+    }
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    Some(if s.len() % 2 == 1 { s[m] } else { 0.5 * (s[m - 1] + s[m]) })
 }
 
 /// Aggregate over a group of episodes.
@@ -76,6 +102,12 @@ pub struct Cell {
     pub mean_steps_success: Option<f64>,
     /// Episodes that ended as `failed` (simulation or policy error).
     pub failed: usize,
+    /// Median over episodes of the median System-2 latency (ms).
+    #[serde(default)]
+    pub system2_ms: Option<f64>,
+    /// Median over episodes of the median System-1 latency (ms).
+    #[serde(default)]
+    pub system1_ms: Option<f64>,
 }
 
 /// The report `host eval` prints and writes.
@@ -117,6 +149,8 @@ fn cell(task: &str, camera: &str, eps: &[&EpisodeResult]) -> Cell {
         mean_steps: mean(&mut eps.iter().map(|e| e.steps), n),
         mean_steps_success: (!ok.is_empty()).then(|| mean(&mut ok.iter().map(|e| e.steps), ok.len())),
         failed: eps.iter().filter(|e| e.status == "failed").count(),
+        system2_ms: median(&eps.iter().filter_map(|e| e.system2_ms).collect::<Vec<_>>()),
+        system1_ms: median(&eps.iter().filter_map(|e| e.system1_ms).collect::<Vec<_>>()),
     }
 }
 
@@ -135,17 +169,23 @@ pub struct EvalConfig {
     pub size: usize,
     /// Worker threads (`None`: one per core).
     pub threads: Option<usize>,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
 }
 
-fn one(task: Task, camera: &'static str, seed: u64, size: usize, policy: &mut dyn Policy) -> EpisodeResult {
+fn one<P: Policy>(task: Task, camera: &'static str, seed: u64, size: usize, policy: Result<P>) -> EpisodeResult {
+    let mut stats = None;
     let outcome = (|| {
-        if policy.needs_frames() {
+        let mut policy = policy?;
+        let rec = if policy.needs_frames() {
             let env = Env::new(task, seed)?;
             let mut r = Renderer::new(env.model(), size, size)?;
-            play(task, seed, policy, Some(View { renderer: &mut r, camera, record_every: None }))
+            play(task, seed, &mut policy, Some(View { renderer: &mut r, camera, record_every: None }))
         } else {
-            play(task, seed, policy, None)
-        }
+            play(task, seed, &mut policy, None)
+        };
+        stats = policy.stats();
+        rec
     })();
     let (status, reason, steps) = match outcome {
         Ok(rec) => match rec.status {
@@ -156,6 +196,7 @@ fn one(task: Task, camera: &'static str, seed: u64, size: usize, policy: &mut dy
         },
         Err(e) => ("failed", Some(format!("{e:#}")), 0),
     };
+    let stats = stats.unwrap_or_default();
     EpisodeResult {
         task: task.name().into(),
         camera: camera.into(),
@@ -164,14 +205,20 @@ fn one(task: Task, camera: &'static str, seed: u64, size: usize, policy: &mut dy
         status: status.into(),
         reason,
         steps,
+        system2_calls: stats.system2_ms.len(),
+        system2_ms: median(&stats.system2_ms),
+        system1_ms: median(&stats.system1_ms),
+        faults: stats.faults.len(),
+        first_fault: stats.faults.first().map(|(step, r)| format!("step {step}: {r}")),
     }
 }
 
-/// Runs every episode of `cfg` with a fresh policy from `make_policy` and aggregates.
+/// Runs every episode of `cfg` with a fresh policy from `make_policy(task, camera, seed)` and
+/// aggregates. A policy that cannot be made fails its episode with the reason.
 pub fn evaluate<P, F>(cfg: &EvalConfig, make_policy: F) -> Result<Report>
 where
     P: Policy,
-    F: Fn(Task) -> P + Sync,
+    F: Fn(Task, &'static str, u64) -> Result<P> + Sync,
 {
     init_mujoco();
     let mut jobs = vec![];
@@ -186,8 +233,27 @@ where
         .num_threads(cfg.threads.unwrap_or(0))
         .build()
         .context("starting worker threads")?;
-    let mut episodes: Vec<EpisodeResult> =
-        pool.install(|| jobs.par_iter().map(|&(t, c, s)| one(t, c, s, cfg.size, &mut make_policy(t))).collect());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = jobs.len();
+    let tick = || {
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if cfg.progress {
+            let bar = "#".repeat(30 * n / total.max(1));
+            eprint!("\r[{bar:<30}] {n}/{total} episodes");
+            if n == total {
+                eprintln!();
+            }
+        }
+    };
+    let mut episodes: Vec<EpisodeResult> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(t, c, s)| {
+                let r = one(t, c, s, cfg.size, make_policy(t, c, s));
+                tick();
+                r
+            })
+            .collect()
+    });
     let order = |e: &EpisodeResult| {
         let t = ALL_TASKS.iter().position(|t| t.name() == e.task).unwrap_or(usize::MAX);
         let c = CAMERAS.iter().position(|c| *c == e.camera).unwrap_or(usize::MAX);
@@ -228,18 +294,29 @@ impl Report {
     /// A Markdown table: one row per task, success rate per camera, then the task's mean
     /// steps, and an overall row.
     pub fn markdown(&self) -> String {
-        let mut s = format!("| task | {} | all | mean steps |\n", self.cameras.join(" | "));
-        s += &format!("|---|{}---|---|\n", "---|".repeat(self.cameras.len()));
+        let lat = self.overall.system1_ms.is_some();
+        let mut s = format!("| task | {} | all | mean steps |", self.cameras.join(" | "));
+        s += if lat { " System 2 ms | System 1 ms |\n" } else { "\n" };
+        s += &format!("|---|{}---|---|{}\n", "---|".repeat(self.cameras.len()), if lat { "---|---|" } else { "" });
         let pct = |c: &Cell| format!("{:.0}% ({}/{})", 100.0 * c.success_rate, c.successes, c.episodes);
+        let ms = |v: Option<f64>| v.map_or("–".to_owned(), |m| format!("{m:.1}"));
+        let tail =
+            |c: &Cell| if lat { format!(" {} | {} |", ms(c.system2_ms), ms(c.system1_ms)) } else { String::new() };
         for t in &self.per_task {
             let row: Vec<String> = self.cells.iter().filter(|c| c.task == t.task).map(pct).collect();
-            s += &format!("| {} | {} | {} | {:.1} |\n", t.task, row.join(" | "), pct(t), t.mean_steps);
+            s += &format!("| {} | {} | {} | {:.1} |{}\n", t.task, row.join(" | "), pct(t), t.mean_steps, tail(t));
         }
+        let cams: Vec<String> = self
+            .cameras
+            .iter()
+            .map(|cam| pct(&cell("all", cam, &self.episodes.iter().filter(|e| &e.camera == cam).collect::<Vec<_>>())))
+            .collect();
         s += &format!(
-            "| **all** | {} | {} | {:.1} |\n",
-            vec![""; self.cameras.len()].join(" | "),
+            "| **all** | {} | {} | {:.1} |{}\n",
+            cams.join(" | "),
             pct(&self.overall),
-            self.overall.mean_steps
+            self.overall.mean_steps,
+            tail(&self.overall)
         );
         s
     }

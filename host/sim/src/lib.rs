@@ -25,7 +25,7 @@ pub mod tasks;
 
 pub use camera::Camera;
 pub use env::{Env, Status};
-pub use episode::{Policy, Recording, View, play};
+pub use episode::{Policy, PolicyStats, Recording, View, play};
 pub use expert::Expert;
 pub use render::{CAMERAS, Frame, Renderer};
 pub use tasks::{ALL_TASKS, Task};

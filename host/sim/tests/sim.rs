@@ -249,9 +249,10 @@ fn eval_report_does_not_depend_on_the_thread_count() {
         seeds: vec![0, 1, 2],
         size: 64,
         threads: Some(threads),
+        progress: false,
     };
-    let one = evaluate(&cfg(1), Expert::new).unwrap();
-    let two = evaluate(&cfg(2), Expert::new).unwrap();
+    let one = evaluate(&cfg(1), |t, _, _| Ok(Expert::new(t))).unwrap();
+    let two = evaluate(&cfg(2), |t, _, _| Ok(Expert::new(t))).unwrap();
     assert_eq!(one, two);
     assert_eq!(one.episodes.len(), 12);
     assert_eq!(one.cells.len(), 4);

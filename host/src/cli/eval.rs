@@ -6,17 +6,19 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use ltm_sim::Expert;
-use ltm_sim::eval::{EvalConfig, evaluate};
+use ltm_sim::eval::{EvalConfig, Report, evaluate};
 
-use super::run::check_policy;
 use super::sim::Selection;
+use crate::policy::{Factory, Kind, LtmArgs};
 
 /// Arguments of `host eval`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Policy.
-    #[arg(long, default_value = "expert")]
+    /// Policy: ltm-s, ltm-h, sys1-only or expert.
+    #[arg(long, default_value = "ltm-s")]
     pub policy: String,
+    #[command(flatten)]
+    pub ltm: LtmArgs,
     #[command(flatten)]
     pub select: Selection,
     /// Image side for policies that look at frames (64 or 128).
@@ -28,16 +30,39 @@ pub struct Args {
     /// Write the full report (every episode) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write a bar chart of the success rate per task here (PNG).
+    #[arg(long)]
+    pub chart: Option<PathBuf>,
+    /// Also write the Markdown table here.
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
 }
 
 /// Runs `host eval`.
 pub fn run(a: Args) -> Result<()> {
-    check_policy(&a.policy)?;
+    let kind = Kind::from_policy(&a.policy)?;
     let (tasks, cameras, seeds) = a.select.parse()?;
-    let cfg = EvalConfig { policy: a.policy.clone(), tasks, cameras, seeds, size: a.size, threads: a.threads };
+    let mut cfg = EvalConfig {
+        policy: a.policy.clone(),
+        tasks,
+        cameras,
+        seeds,
+        size: a.size,
+        threads: a.threads,
+        progress: true,
+    };
     let start = std::time::Instant::now();
-    let report = evaluate(&cfg, Expert::new)?;
-    print!("{}", report.markdown());
+    let report = match kind {
+        None => evaluate(&cfg, |t, _, _| Ok(Expert::new(t)))?,
+        Some(kind) => {
+            let factory = Factory::new(kind, &a.ltm, a.size)?;
+            println!("{}", factory.describe());
+            cfg.policy = label(&a, &factory);
+            evaluate(&cfg, |t, c, s| factory.policy(t, c, s))?
+        }
+    };
+    let md = report.markdown();
+    print!("{md}");
     println!(
         "\n{} episodes in {:.1} s; {} failed by the simulation or policy",
         report.overall.episodes,
@@ -48,5 +73,56 @@ pub fn run(a: Args) -> Result<()> {
         std::fs::write(p, report.to_json()?).with_context(|| format!("writing {}", p.display()))?;
         println!("report: {}", p.display());
     }
+    if let Some(p) = &a.markdown {
+        std::fs::write(p, &md).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &a.chart {
+        chart(&report).save(p).with_context(|| format!("writing {}", p.display()))?;
+        println!("chart: {}", p.display());
+    }
     Ok(())
+}
+
+/// The policy with its ablation settings, as the report names it.
+fn label(a: &Args, f: &Factory) -> String {
+    match Kind::from_policy(&a.policy) {
+        Ok(Some(Kind::Sys1Only)) => a.policy.clone(),
+        _ => format!(
+            "{} model={} steps={} prev-flow={:?} k={}",
+            a.policy,
+            a.ltm.model,
+            f.steps(),
+            a.ltm.prev_flow,
+            a.ltm.k
+        )
+        .to_lowercase(),
+    }
+}
+
+/// Success rate per task (bars, in task order) with the overall rate as the last, darker bar;
+/// a grid line every 25 %.
+fn chart(r: &Report) -> image::RgbImage {
+    use image::Rgb;
+    let (bw, gap, h) = (24u32, 8u32, 200u32);
+    let n = r.per_task.len() as u32 + 1;
+    let w = n * (bw + gap) + gap;
+    let mut img = image::RgbImage::from_pixel(w, h + 10, Rgb([255, 255, 255]));
+    for q in 0..=4 {
+        let y = h - q * h / 4;
+        for x in 0..w {
+            img.put_pixel(x, y.min(h - 1), Rgb([210, 210, 210]));
+        }
+    }
+    let rates = r.per_task.iter().map(|c| c.success_rate).chain([r.overall.success_rate]);
+    for (i, rate) in rates.enumerate() {
+        let x0 = gap + i as u32 * (bw + gap);
+        let top = h - (rate.clamp(0.0, 1.0) * f64::from(h)).round() as u32;
+        let col = if i as u32 + 1 == n { Rgb([30, 60, 140]) } else { Rgb([70, 130, 200]) };
+        for x in x0..x0 + bw {
+            for y in top..h {
+                img.put_pixel(x, y, col);
+            }
+        }
+    }
+    img
 }

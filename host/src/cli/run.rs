@@ -13,21 +13,10 @@ use ltm_core::config::ImageShape;
 use ltm_sim::env::CONTROL_DT;
 use ltm_sim::gtflow::{Motion, pixel_motion};
 use ltm_sim::render::camera_index;
-use ltm_sim::{Env, Expert, Renderer, Task, View, play};
+use ltm_sim::{CAMERAS, Env, Expert, Policy, Renderer, Task, View, play};
 
+use crate::policy::{Factory, Kind, LtmArgs};
 use crate::viz;
-
-/// Policies `host run` and `host eval` know.
-pub const POLICIES: [&str; 1] = ["expert"];
-
-/// Checks a policy name; an unknown one's error lists the valid ones.
-pub fn check_policy(name: &str) -> Result<()> {
-    if POLICIES.contains(&name) {
-        Ok(())
-    } else {
-        bail!("unknown policy {name:?}; valid policies: {}", POLICIES.join(", "))
-    }
-}
 
 /// Arguments of `host run`.
 #[derive(clap::Args, Debug)]
@@ -44,37 +33,44 @@ pub struct Args {
     /// Seed of the scene randomisation.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Policy.
-    #[arg(long, default_value = "expert")]
+    /// Policy: ltm-s (System 2 + ViT-T), ltm-h (System 2 + hand-crafted mapping), sys1-only
+    /// (ViT-T without System 2) or expert (scripted, privileged state).
+    #[arg(long, default_value = "ltm-s")]
     pub policy: String,
+    /// Instruction; default: the task's first phrasing. Any sentence works (it is embedded by
+    /// the sentence encoder); the task's success predicate decides the outcome.
+    #[arg(long)]
+    pub instruction: Option<String>,
+    #[command(flatten)]
+    pub ltm: LtmArgs,
     /// Output GIF.
     #[arg(long, default_value = "episode.gif")]
     pub out: PathBuf,
     /// Also write every GIF frame as a PNG into this directory.
     #[arg(long)]
     pub png_dir: Option<PathBuf>,
-    /// Rendered image side (64 or 128).
-    #[arg(long, default_value_t = 128)]
+    /// Rendered image side (64 or 128; the models take 64).
+    #[arg(long, default_value_t = 64)]
     pub size: usize,
-    /// Horizon k of the drawn motion, control steps.
-    #[arg(long, default_value_t = ltm_core::config::DEFAULT_REPLAN_EVERY)]
-    pub k: usize,
     /// Control steps per GIF frame.
     #[arg(long, default_value_t = 2)]
     pub every: usize,
     /// Upscaling of the picture.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 4)]
     pub scale: u32,
 }
 
-/// One picture: the frame with motion arrows | the colour wheel over a dimmed frame.
-fn picture(shape: ImageShape, rgb: &[u8], m: &Motion, scale: u32) -> RgbImage {
-    let d: Vec<(f32, f32)> =
-        m.dx.iter().zip(&m.dy).zip(&m.visible).map(|((&x, &y), &v)| if v == 1 { (x, y) } else { (0.0, 0.0) }).collect();
+fn visible_motion(m: &Motion) -> Vec<(f32, f32)> {
+    m.dx.iter().zip(&m.dy).zip(&m.visible).map(|((&x, &y), &v)| if v == 1 { (x, y) } else { (0.0, 0.0) }).collect()
+}
+
+/// One picture: the frame with motion arrows | the colour wheel over a dimmed frame; a red
+/// frame marks a System-2 call.
+fn picture(shape: ImageShape, rgb: &[u8], d: &[(f32, f32)], scale: u32, mark: bool) -> RgbImage {
     let mut left = viz::frame_image(shape, rgb, scale);
     let stride = (shape.width / 12).max(2);
-    viz::draw_arrows(&mut left, shape, &d, scale as f32, stride, 0.75);
-    let wheel = viz::flow_to_color(shape, &d, Some(0.25 * shape.width as f32 * 0.5));
+    viz::draw_arrows(&mut left, shape, d, scale as f32, stride, 0.75);
+    let wheel = viz::flow_to_color(shape, d, Some(0.25 * shape.width as f32 * 0.5));
     let (w, h) = (left.width(), left.height());
     let mut out = RgbImage::new(2 * w + scale, h);
     for y in 0..h {
@@ -92,6 +88,15 @@ fn picture(shape: ImageShape, rgb: &[u8], m: &Motion, scale: u32) -> RgbImage {
             out.put_pixel(w + scale + x, y, Rgb(px));
         }
     }
+    if mark {
+        let (ow, oh) = (out.width(), out.height());
+        for x in 0..ow {
+            for t in 0..scale.min(oh) {
+                out.put_pixel(x, t, Rgb([230, 30, 30]));
+                out.put_pixel(x, oh - 1 - t, Rgb([230, 30, 30]));
+            }
+        }
+    }
     out
 }
 
@@ -100,7 +105,6 @@ pub fn run(a: Args) -> Result<()> {
     if !a.sim {
         bail!("only simulated runs exist so far: pass --sim");
     }
-    check_policy(&a.policy)?;
     let task = Task::from_name(&a.task)?;
     camera_index(&a.camera)?;
     if a.size != 64 && a.size != 128 {
@@ -109,10 +113,25 @@ pub fn run(a: Args) -> Result<()> {
     let env = Env::new(task, a.seed)?;
     let mut renderer = Renderer::new(env.model(), a.size, a.size)?;
     drop(env);
-    let view = View { renderer: &mut renderer, camera: &a.camera, record_every: Some(1) };
-    let rec = play(task, a.seed, &mut Expert::new(task), Some(view))?;
-    let cam = rec.camera.as_ref().context("no camera recorded")?;
+    let camera: &'static str = CAMERAS.iter().find(|c| **c == a.camera).context("camera")?;
+    let view = View { renderer: &mut renderer, camera, record_every: Some(1) };
     let shape = ImageShape { height: a.size, width: a.size };
+    // forecasts (control step, encoded field) and latencies, for LangToMo policies
+    let (rec, forecasts, stats, describe) = match Kind::from_policy(&a.policy)? {
+        None => (play(task, a.seed, &mut Expert::new(task), Some(view))?, None, None, "scripted expert".to_owned()),
+        Some(kind) => {
+            let factory = Factory::new(kind, &a.ltm, a.size)?;
+            let mut p = factory.policy(task, camera, a.seed)?;
+            if let Some(i) = &a.instruction {
+                p.set_instruction(i);
+            }
+            p.record_forecasts();
+            let rec = play(task, a.seed, &mut p, Some(view))?;
+            let stats = p.stats();
+            (rec, Some(std::mem::take(&mut p.forecasts)), stats, factory.describe())
+        }
+    };
+    let cam = rec.camera.as_ref().context("no camera recorded")?;
     let last = rec.frames.len().saturating_sub(1);
     if let Some(dir) = &a.png_dir {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -125,9 +144,20 @@ pub fn run(a: Args) -> Result<()> {
     let mut n = 0;
     for i in (0..rec.frames.len()).step_by(every) {
         // frames are recorded every control step, so frame index = step (the last may repeat)
-        let j = (i + a.k).min(last);
-        let m = pixel_motion(cam, &rec.frames[i], &rec.poses[i], cam, &rec.frames[j], &rec.poses[j])?;
-        let pic = picture(shape, &rec.frames[i].rgb, &m, a.scale.max(1));
+        let (d, mark) = match &forecasts {
+            // the forecast in use at step i, and whether one was made since the last picture
+            Some(fc) => {
+                let cur = fc.iter().rev().find(|(s, _)| *s <= i);
+                let mark = fc.iter().any(|(s, _)| *s <= i && *s + every > i);
+                (cur.map_or_else(|| vec![(0.0, 0.0); shape.pixels()], |(_, f)| viz::decode_flow(shape, f)), mark)
+            }
+            None => {
+                let j = (i + a.ltm.k).min(last);
+                let m = pixel_motion(cam, &rec.frames[i], &rec.poses[i], cam, &rec.frames[j], &rec.poses[j])?;
+                (visible_motion(&m), false)
+            }
+        };
+        let pic = picture(shape, &rec.frames[i].rgb, &d, a.scale.max(1), mark);
         if let Some(dir) = &a.png_dir {
             let p = dir.join(format!("frame_{n:04}.png"));
             pic.save(&p).with_context(|| format!("writing {}", p.display()))?;
@@ -140,14 +170,29 @@ pub fn run(a: Args) -> Result<()> {
         ltm_sim::Status::Failed(r) => format!("failed: {r}"),
         s => format!("{s:?}").to_lowercase(),
     };
+    println!("policy     {} — {describe}", a.policy);
+    if let Some(st) = &stats {
+        let ms = |v: &[f64]| {
+            let med = ltm_sim::eval::median(v).unwrap_or(f64::NAN);
+            let max = v.iter().copied().fold(f64::NAN, f64::max);
+            format!("{} calls, median {med:.1} ms, max {max:.1} ms", v.len())
+        };
+        println!("System 2   {}", ms(&st.system2_ms));
+        println!("System 1   {}", ms(&st.system1_ms));
+        println!("faults     {}", st.faults.len());
+        for (step, r) in st.faults.iter().take(5) {
+            println!("  step {step}: {r}");
+        }
+    }
     println!(
-        "{} seed {} camera {}: \"{}\" → {status} after {} steps; wrote {} ({n} frames)",
+        "{} seed {} camera {}: \"{}\" → {status} after {} steps; wrote {} ({n} frames{})",
         task.name(),
         a.seed,
         a.camera,
-        rec.instruction,
+        a.instruction.as_deref().unwrap_or(&rec.instruction),
         rec.steps,
-        a.out.display()
+        a.out.display(),
+        if forecasts.is_some() { ", red border = System-2 call" } else { "" }
     );
     Ok(())
 }

@@ -1,0 +1,480 @@
+//! The LangToMo policies in the simulator: the core's hierarchical controller with System 2
+//! through tract and System 1 as the ViT-T (LTM-S), the hand-crafted mapping (LTM-H) or the
+//! ViT-T without System-2 motion (`sys1-only`).
+//!
+//! The controller borrows its buffers (it is the same code firmware links), so a host policy
+//! needs storage that outlives it: a [`Factory`] leaks one runtime (models, buffers,
+//! controller) per episode running at the same time and hands it back to a pool when the
+//! episode's [`LtmPolicy`] drops, so `host eval` loads each model once per worker thread.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use half::f16;
+use ltm_core::config::{self, ImageShape, TEXT_EMBED_DIM};
+use ltm_core::control::{
+    Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, Forecaster, Observation, PrevMotion, Safety,
+    ZeroForecast,
+};
+use ltm_core::ddim::DdimConfig;
+use ltm_core::flow::{self, DenseFlow, FlowConfig};
+use ltm_core::system1::LearnedSystem1;
+use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
+use ltm_core::{Error, motion};
+use ltm_sim::gtflow::{Pose, pixel_motion};
+use ltm_sim::render::{camera_id, camera_of};
+use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task, arm};
+
+use crate::manifest::{Manifest, ModelEntry};
+
+/// Policies `host run` and `host eval` know.
+pub const POLICIES: [&str; 4] = ["expert", "ltm-s", "ltm-h", "sys1-only"];
+
+/// Which System 1 (and whether System 2 runs at all).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// System 2 + the ViT-T.
+    LtmS,
+    /// System 2 + the hand-crafted mapping.
+    LtmH,
+    /// The ViT-T fed zero motion (no System 2).
+    Sys1Only,
+}
+
+impl Kind {
+    /// Parses a policy name (`expert` is not a controller policy: `None`).
+    pub fn from_policy(name: &str) -> Result<Option<Kind>> {
+        Ok(match name {
+            "expert" => None,
+            "ltm-s" => Some(Kind::LtmS),
+            "ltm-h" => Some(Kind::LtmH),
+            "sys1-only" => Some(Kind::Sys1Only),
+            _ => bail!("unknown policy {name:?}; valid policies: {}", POLICIES.join(", ")),
+        })
+    }
+}
+
+/// Where the previous motion of each forecast after the first comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrevFlow {
+    /// The core's dense optical flow (what a robot runs).
+    Core,
+    /// The simulator's exact motion (ablation).
+    Gt,
+    /// Zero motion (ablation).
+    Zero,
+}
+
+/// Controller options shared by `host run` and `host eval`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LtmArgs {
+    /// System-2 model: a `variant` from the manifest (teacher, student, student-quant).
+    #[arg(long, default_value = "student")]
+    pub model: String,
+    /// DDIM steps; default: the step count the manifest gives the model.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Source of the previous motion.
+    #[arg(long, value_enum, default_value_t = PrevFlow::Core)]
+    pub prev_flow: PrevFlow,
+    /// Control steps between System-2 calls (k).
+    #[arg(long, default_value_t = config::DEFAULT_REPLAN_EVERY)]
+    pub k: usize,
+    /// Folder with `manifest.json` and the exported models.
+    #[arg(long, default_value_os_t = default_models_dir())]
+    pub models: PathBuf,
+    /// Threads per tract model.
+    #[arg(long, default_value_t = 1)]
+    pub model_threads: usize,
+}
+
+/// `models/trained` of this checkout.
+pub fn default_models_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/trained")
+}
+
+type Sys2 = System2<'static, TractUnet>;
+
+/// System 2 behind the controller, timed.
+#[derive(Debug)]
+pub enum AnyForecaster {
+    /// The U-Net through tract.
+    Unet(Box<Sys2>, Vec<f64>),
+    /// Zero motion (`sys1-only`).
+    Zero(ZeroForecast, Vec<f64>),
+}
+
+impl AnyForecaster {
+    fn times(&mut self) -> &mut Vec<f64> {
+        match self {
+            AnyForecaster::Unet(_, t) | AnyForecaster::Zero(_, t) => t,
+        }
+    }
+}
+
+impl Forecaster for AnyForecaster {
+    fn shape(&self) -> ImageShape {
+        match self {
+            AnyForecaster::Unet(s, _) => s.shape(),
+            AnyForecaster::Zero(z, _) => z.0,
+        }
+    }
+    fn forecast(
+        &mut self,
+        frame: &[u8],
+        prev: Option<&[f16]>,
+        text: &[f16],
+        seed: u64,
+        out: &mut [f16],
+    ) -> Result<(), Error> {
+        let t0 = Instant::now();
+        let r = match self {
+            AnyForecaster::Unet(s, _) => s.forecast(frame, prev, text, seed, out),
+            AnyForecaster::Zero(z, _) => z.forecast(frame, prev, text, seed, out),
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        if matches!(self, AnyForecaster::Unet(..)) {
+            self.times().push(ms);
+        }
+        r
+    }
+}
+
+/// System 1 behind the controller, timed.
+#[derive(Debug)]
+pub struct AnyMapper {
+    /// The learned mapping (LTM-S, sys1-only).
+    pub vit: Option<LearnedSystem1<'static, TractVit>>,
+    /// The hand-crafted mapping (LTM-H), set per episode.
+    pub hand: Option<ltm_core::ltm_h::LtmH>,
+    times: Vec<f64>,
+}
+
+impl ActionMapper for AnyMapper {
+    fn plan(&mut self, forecast: &[f16], start: &Observation<'_>) -> Result<(), Error> {
+        match (&mut self.vit, &mut self.hand) {
+            (_, Some(h)) => h.plan(forecast, start),
+            (Some(v), None) => ActionMapper::plan(v, forecast, start),
+            (None, None) => Err(Error::Config("no System 1 configured")),
+        }
+    }
+    fn reset(&mut self) {
+        if let Some(h) = &mut self.hand {
+            ActionMapper::reset(h);
+        }
+    }
+    fn act(&mut self, forecast: &[f16], start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
+        let t0 = Instant::now();
+        let r = match (&mut self.vit, &mut self.hand) {
+            (_, Some(h)) => h.act(forecast, start_rgb, current, j),
+            (Some(v), None) => ActionMapper::act(v, forecast, start_rgb, current, j),
+            (None, None) => Err(Error::Config("no System 1 configured")),
+        };
+        self.times.push(t0.elapsed().as_secs_f64() * 1e3);
+        r
+    }
+}
+
+/// The controller type of the host policies.
+pub type Ctl = Controller<'static, AnyForecaster, AnyMapper>;
+
+fn leak<T: Clone>(v: T, n: usize) -> &'static mut [T] {
+    Box::leak(vec![v; n].into_boxed_slice())
+}
+
+/// Builds controllers and hands them to episodes.
+#[derive(Debug)]
+pub struct Factory {
+    kind: Kind,
+    args: LtmArgs,
+    shape: ImageShape,
+    unet: Option<ModelEntry>,
+    vit: Option<ModelEntry>,
+    steps: usize,
+    pool: Mutex<Vec<&'static mut Ctl>>,
+    texts: Mutex<HashMap<String, &'static [f16]>>,
+    encoder: Mutex<Option<ltm_text::TextEncoder>>,
+}
+
+impl Factory {
+    /// Reads the manifest and checks the models the policy needs (loaded lazily, per
+    /// episode slot).
+    pub fn new(kind: Kind, args: &LtmArgs, size: usize) -> Result<Self> {
+        let shape = ImageShape { height: size, width: size };
+        let manifest = Manifest::read(&args.models)?;
+        let unet = match kind {
+            Kind::Sys1Only => None,
+            _ => Some(manifest.system2(&args.model, size)?),
+        };
+        let vit = match kind {
+            Kind::LtmH => None,
+            _ => Some(manifest.system1(size)?),
+        };
+        let steps = match (args.steps, &unet) {
+            (Some(s), _) => s,
+            (None, Some(u)) => u.steps.context("the manifest gives the System-2 model no step count")?,
+            (None, None) => 0,
+        };
+        if args.k == 0 {
+            bail!("--k must be at least 1");
+        }
+        Ok(Factory {
+            kind,
+            args: args.clone(),
+            shape,
+            unet,
+            vit,
+            steps,
+            pool: Mutex::new(vec![]),
+            texts: Mutex::new(HashMap::new()),
+            encoder: Mutex::new(None),
+        })
+    }
+
+    /// DDIM steps per forecast.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// One line describing the models in use.
+    pub fn describe(&self) -> String {
+        let u = self.unet.as_ref().map_or("none".into(), |u| format!("{} ({} DDIM steps)", u.file, self.steps));
+        let v = match self.kind {
+            Kind::LtmH => "LTM-H (depth + segmentation)".into(),
+            _ => self.vit.as_ref().map_or("none".into(), |v| v.file.clone()),
+        };
+        format!("System 2: {u}; System 1: {v}; prev motion: {:?}; k = {}", self.args.prev_flow, self.args.k)
+    }
+
+    fn text(&self, sentence: &str) -> Result<&'static [f16]> {
+        let mut texts = self.texts.lock().map_err(|_| anyhow::anyhow!("text cache poisoned"))?;
+        if let Some(t) = texts.get(sentence) {
+            return Ok(t);
+        }
+        let mut enc = self.encoder.lock().map_err(|_| anyhow::anyhow!("text encoder poisoned"))?;
+        if enc.is_none() {
+            *enc = Some(ltm_text::TextEncoder::load(ltm_text::default_model_dir())?);
+        }
+        let e = enc.as_mut().context("text encoder")?.embed(sentence)?;
+        if e.len() != TEXT_EMBED_DIM {
+            bail!("sentence embedding has {} values, expected {TEXT_EMBED_DIM}", e.len());
+        }
+        let t: &'static [f16] = Box::leak(e.iter().map(|&v| f16::from_f32(v)).collect::<Vec<_>>().into_boxed_slice());
+        texts.insert(sentence.to_owned(), t);
+        Ok(t)
+    }
+
+    fn build(&self) -> Result<&'static mut Ctl> {
+        let shape = self.shape;
+        let opts = RunnerOptions { threads: self.args.model_threads };
+        let zero_text: &'static [f16] = leak(f16::ZERO, TEXT_EMBED_DIM);
+        let sys2 = match &self.unet {
+            Some(u) => {
+                let net = TractUnet::load_with(&u.path, shape, &opts)
+                    .with_context(|| format!("loading System 2 {}", u.path.display()))?;
+                let (ni, no) = System2Buffers::lens(shape);
+                let bufs = System2Buffers { unet_in: leak(f16::ZERO, ni), unet_out: leak(f16::ZERO, no) };
+                let ddim = DdimConfig { steps: self.steps, prediction: u.prediction()?, ..Default::default() };
+                AnyForecaster::Unet(Box::new(System2::new(net, ddim, bufs)?), vec![])
+            }
+            None => AnyForecaster::Zero(ZeroForecast(shape), vec![]),
+        };
+        let vit = match &self.vit {
+            Some(v) => {
+                let net = TractVit::load_with(&v.path, shape, &opts)
+                    .with_context(|| format!("loading System 1 {}", v.path.display()))?;
+                Some(LearnedSystem1::new(net, leak(f16::ZERO, config::vit_input_len(shape)))?)
+            }
+            None => None,
+        };
+        let flow = match self.args.prev_flow {
+            PrevFlow::Core => Some(DenseFlow::new(shape, FlowConfig::FAST, leak(0.0f32, flow::scratch_len(shape)))?),
+            _ => None,
+        };
+        let (nf, np, ns) = ControllerBuffers::lens(shape);
+        let bufs =
+            ControllerBuffers { forecast: leak(f16::ZERO, nf), prev: leak(f16::ZERO, np), start_rgb: leak(0u8, ns) };
+        let cfg = ControllerConfig {
+            replan_every: self.args.k,
+            prev_motion: match self.args.prev_flow {
+                PrevFlow::Core => PrevMotion::Estimated,
+                PrevFlow::Gt => PrevMotion::Provided,
+                PrevFlow::Zero => PrevMotion::Zero,
+            },
+            early_replan: self.kind == Kind::LtmH,
+            min_replan_gap: 2,
+            seed: 0,
+            safety: safety(),
+        };
+        let mapper = AnyMapper { vit, hand: None, times: vec![] };
+        Ok(Box::leak(Box::new(Controller::new(cfg, sys2, mapper, flow, zero_text, bufs)?)))
+    }
+
+    /// A policy for one episode (`camera` is the view it sees).
+    pub fn policy(&self, task: Task, camera: &'static str, seed: u64) -> Result<LtmPolicy<'_>> {
+        let popped = self.pool.lock().map_err(|_| anyhow::anyhow!("controller pool poisoned"))?.pop();
+        let ctl = match popped {
+            Some(c) => c,
+            None => self.build()?,
+        };
+        Ok(LtmPolicy {
+            factory: self,
+            ctl: Some(ctl),
+            task,
+            camera,
+            seed,
+            started: false,
+            cam: None,
+            past: None,
+            record: false,
+            instruction: None,
+            forecasts: vec![],
+            stats: PolicyStats::default(),
+        })
+    }
+}
+
+/// The workspace and action scale of the simulated arm.
+pub fn safety() -> Safety {
+    let w = arm::WORKSPACE;
+    Safety {
+        workspace: [
+            [w[0][0] as f32, w[0][1] as f32],
+            [w[1][0] as f32, w[1][1] as f32],
+            [w[2][0] as f32, w[2][1] as f32],
+        ],
+        action_scale: arm::ACTION_SCALE as f32,
+    }
+}
+
+/// One episode of a controller policy.
+#[derive(Debug)]
+pub struct LtmPolicy<'f> {
+    factory: &'f Factory,
+    ctl: Option<&'static mut Ctl>,
+    task: Task,
+    camera: &'static str,
+    seed: u64,
+    started: bool,
+    cam: Option<Camera>,
+    /// Frame and body poses of the last forecast (for `--prev-flow gt`).
+    past: Option<(Frame, Vec<Pose>)>,
+    record: bool,
+    instruction: Option<String>,
+    /// `(control step, encoded forecast)` of every System-2 call, when recording.
+    pub forecasts: Vec<(usize, Vec<f16>)>,
+    stats: PolicyStats,
+}
+
+impl Drop for LtmPolicy<'_> {
+    fn drop(&mut self) {
+        if let (Some(c), Ok(mut pool)) = (self.ctl.take(), self.factory.pool.lock()) {
+            pool.push(c);
+        }
+    }
+}
+
+impl LtmPolicy<'_> {
+    /// Keep a copy of every forecast (for pictures).
+    pub fn record_forecasts(&mut self) {
+        self.record = true;
+    }
+
+    /// Condition System 2 on `sentence` instead of the task's own instruction.
+    pub fn set_instruction(&mut self, sentence: &str) {
+        self.instruction = Some(sentence.to_owned());
+    }
+
+    fn start(&mut self, env: &Env) -> Result<()> {
+        let text = self.factory.text(self.instruction.as_deref().unwrap_or(env.instruction()))?;
+        let shape = self.factory.shape;
+        let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, shape.width, shape.height)?;
+        let ctl = self.ctl.as_mut().context("policy already finished")?;
+        ctl.system1_mut().hand = match self.factory.kind {
+            Kind::LtmH => Some(crate::ltm_h::for_env(env, &cam)?),
+            _ => None,
+        };
+        ctl.reset(self.seed.wrapping_mul(1000), text)?;
+        ctl.system2_mut().times().clear();
+        ctl.system1_mut().times.clear();
+        self.cam = Some(cam);
+        self.started = true;
+        let _ = self.task;
+        Ok(())
+    }
+}
+
+impl Policy for LtmPolicy<'_> {
+    fn needs_frames(&self) -> bool {
+        true
+    }
+
+    fn act(&mut self, env: &Env, frame: Option<&Frame>) -> Result<[f32; 4]> {
+        let frame = frame.context("the LangToMo policies need camera frames")?;
+        if !self.started {
+            self.start(env)?;
+        }
+        let shape = self.factory.shape;
+        if frame.width != shape.width || frame.height != shape.height {
+            bail!("frame is {}x{}, the models take {}x{}", frame.width, frame.height, shape.width, shape.height);
+        }
+        let ee = env.ee();
+        let obs = Observation {
+            rgb: &frame.rgb,
+            depth: Some(&frame.depth),
+            seg: Some(&frame.seg),
+            ee: [ee[0] as f32, ee[1] as f32, ee[2] as f32],
+        };
+        let cam = self.cam.context("no camera")?;
+        let ctl = self.ctl.as_mut().context("policy already finished")?;
+        // the simulator's exact y(i, i−k), only when it is asked for
+        let gt_prev: Option<Vec<f16>> = match (&self.past, self.factory.args.prev_flow) {
+            (Some((pf, pp)), PrevFlow::Gt) if ctl.forecast_due() => {
+                let m = pixel_motion(&cam, frame, &env.body_poses(), &cam, pf, pp)?;
+                Some(m.encoded().iter().map(|&v| f16::from_f32(v)).collect())
+            }
+            _ => None,
+        };
+        let step = env.steps();
+        let n2 = ctl.system2_mut().times().len();
+        let d = ctl.step(&obs, gt_prev.as_deref());
+        let s2_times = ctl.system2_mut().times();
+        if s2_times.len() > n2 {
+            self.stats.system2_ms.push(s2_times[n2..].iter().sum());
+        }
+        if let Some(&t) = ctl.system1().times.last() {
+            self.stats.system1_ms.push(t);
+        }
+        if d.forecast {
+            if self.factory.args.prev_flow == PrevFlow::Gt {
+                self.past = Some((frame.clone(), env.body_poses()));
+            }
+            if self.record {
+                self.forecasts.push((step, ctl.forecast().to_vec()));
+            }
+        }
+        if let Some(f) = d.fault {
+            let detail = match ctl.system2() {
+                AnyForecaster::Unet(s, _) => s.denoiser().last_error().unwrap_or("").to_owned(),
+                _ => String::new(),
+            };
+            self.stats.faults.push((step, format!("{f} {detail}").trim().to_owned()));
+        }
+        Ok(d.action)
+    }
+
+    fn stats(&self) -> Option<PolicyStats> {
+        Some(self.stats.clone())
+    }
+}
+
+/// Zero motion, encoded, for `shape` (what a forecast shows before the first call).
+pub fn zero_forecast(shape: ImageShape) -> Vec<f16> {
+    let mut v = vec![f16::ZERO; config::flow_len(shape)];
+    motion::fill_zero_motion(&mut v);
+    v
+}
