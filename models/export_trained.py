@@ -6,6 +6,7 @@ Writes models/trained/{system2_teacher64,vit64}.onnx, *_golden_*.npy, MODEL_CARD
 fp16 weights checkpoint (*.resume.pt) that the next training session resumes from.
 """
 import argparse
+import hashlib
 import json
 import pathlib
 
@@ -25,6 +26,35 @@ def flops(model, args):
         with torch.no_grad():
             model(*args)
     return fc.get_total_flops()
+
+
+MANIFEST_FORMAT = "ltm-models/1"  # host/src/manifest.rs
+
+
+def sha256(path):
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+
+
+def register(out, entry):
+    """Adds or replaces `entry` (by name) in out/manifest.json, which the host reads."""
+    mp = pathlib.Path(out) / "manifest.json"
+    m = json.loads(mp.read_text()) if mp.exists() else {"format": MANIFEST_FORMAT, "models": []}
+    m["models"] = [e for e in m["models"] if e["name"] != entry["name"]] + [entry]
+    m["models"].sort(key=lambda e: (e["role"], e["variant"], e["size"]))
+    entry["sha256"] = sha256(pathlib.Path(out) / entry["file"])
+    mp.write_text(json.dumps(m, indent=1) + "\n")
+
+
+def unet_entry(name, variant, size, steps, prediction, **extra):
+    return {"name": name, "role": "system2", "variant": variant, "file": f"{name}.onnx", "size": size,
+            "steps": steps, "prediction": prediction,
+            "contract": {"in_channels": C.UNET_IN_CHANNELS, "out_channels": C.UNET_OUT_CHANNELS,
+                         "text_dim": C.TEXT_EMBED_DIM}, **extra}
+
+
+def vit_entry(name, size, **extra):
+    return {"name": name, "role": "system1", "variant": "vit", "file": f"{name}.onnx", "size": size,
+            "contract": {"in_channels": C.VIT_IN_CHANNELS, "out_channels": C.ACTION_DIM}, **extra}
 
 
 def card(path, title, lines):

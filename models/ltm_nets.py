@@ -75,7 +75,11 @@ class VitT(nn.Module):
         self.head = nn.Linear(dim, C.ACTION_DIM)
 
     def forward(self, obs):
-        x = self.patch(obs).flatten(2).transpose(1, 2)
+        # the patch embedding stays in fp32: under CPU bf16 autocast this stride = kernel conv
+        # computed something else than in fp32 (patch output max 1.1 vs 2.9 on the same
+        # weights), so a model trained that way failed in the fp32 ONNX export
+        with torch.autocast("cpu", enabled=False):
+            x = self.patch(obs.float()).flatten(2).transpose(1, 2)
         x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.pos
         x = self.norm(self.blocks(x))
         return torch.tanh(self.head(x[:, 0]))

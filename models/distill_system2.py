@@ -1,0 +1,208 @@
+"""Distils the System-2 teacher into a few-step student (default: 4 DDIM steps).
+
+Trajectory distillation in the spirit of progressive distillation (Salimans & Ho 2022), in one
+round: for a student step t -> t' of the student's DDIM schedule (leading spacing, as the core's
+sampler), the teacher runs `--teacher-substeps` deterministic DDIM steps from x_t to t', and the
+student learns the one-step prediction that lands exactly there. The student is initialised
+from the teacher and predicts v (well conditioned at the high-noise first step, where
+ε-prediction amplifies errors by 1/sqrt(ᾱ_750) ≈ 17); the core samples it with
+`Prediction::VPrediction` and the same step count.
+
+Run:  models/.venv/bin/python models/distill_system2.py --data models/data/sim64 \\
+          --teacher models/runs/system2/ckpt.pt --iters 600
+Resumable (--resume runs/student/ckpt.pt); checkpoints every --ckpt-every iterations with the
+student's 4-step and the teacher's 25-step pixel-motion end-point error (px) on held-out seeds.
+"""
+import argparse
+import json
+import math
+import pathlib
+import time
+
+import numpy as np
+import torch
+from diffusers import DDIMScheduler
+
+import ltm_contract as C
+import ltm_data
+import ltm_nets as N
+
+ALPHAS = DDIMScheduler().alphas_cumprod.to(torch.float32)  # the core's schedule (diffusers' defaults)
+PX_PER_UNIT = C.MOTION_RANGE  # model-space flow · MOTION_RANGE · side = pixels
+
+
+def leading(steps):
+    """The DDIM timesteps of `steps` steps, leading spacing, offset 0 (core `Ddim`)."""
+    ratio = C.TRAIN_TIMESTEPS // steps
+    return [i * ratio for i in range(steps)][::-1]
+
+
+def a_of(t):
+    """ᾱ_t as a [B,1,1,1] tensor; t = -1 is the final ᾱ = 1 (set_alpha_to_one)."""
+    t = torch.as_tensor(t)
+    a = torch.where(t >= 0, ALPHAS[t.clamp(min=0)], torch.ones(()))
+    return a.view(-1, 1, 1, 1)
+
+
+def x0_eps(out, x, a, prediction):
+    if prediction == "epsilon":
+        x0 = (x - (1 - a).sqrt() * out) / a.sqrt()
+        eps = out
+    else:
+        x0 = a.sqrt() * x - (1 - a).sqrt() * out
+        eps = a.sqrt() * out + (1 - a).sqrt() * x
+    return x0.clamp(-1, 1), eps
+
+
+def ddim_step(out, x, t, t_prev, prediction):
+    a, ap = a_of(t), a_of(t_prev)
+    x0, eps = x0_eps(out, x, a, prediction)
+    return ap.sqrt() * x0 + (1 - ap).sqrt() * eps
+
+
+def call(model, x, cond, t, text):
+    tt = torch.as_tensor(t).expand(x.shape[0]) if torch.as_tensor(t).dim() == 0 else torch.as_tensor(t)
+    return model(torch.cat([x, cond], 1), tt, encoder_hidden_states=text, return_dict=False)[0].float()
+
+
+@torch.no_grad()
+def sample(model, cond, text, steps, prediction, gen, autocast=True):
+    x = torch.randn(cond.shape[0], 2, cond.shape[2], cond.shape[3], generator=gen)
+    ts = leading(steps)
+    for i, t in enumerate(ts):
+        tp = ts[i + 1] if i + 1 < len(ts) else -1
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            out = call(model, x, cond, t, text)
+        x = ddim_step(out, x, t, tp, prediction)
+    return x
+
+
+def epe(pred, tgt, side):
+    """(all-pixel, moving-pixel) end-point error in pixels; moving = |target| > 0.5 px."""
+    d = ((pred - tgt) * PX_PER_UNIT * side).pow(2).sum(1).sqrt()
+    moving = (tgt * PX_PER_UNIT * side).pow(2).sum(1).sqrt() > 0.5
+    return float(d.mean()), float(d[moving].mean()) if moving.any() else float("nan")
+
+
+@torch.no_grad()
+def teacher_target(teacher, x, cond, text, t, tp, substeps):
+    """Teacher DDIM from x_t to t' in `substeps` steps (per-sample t, t')."""
+    end = tp.clamp(min=0).float()
+    for k in range(substeps):
+        s = (t.float() + (end - t.float()) * k / substeps).round().long()
+        s2 = tp if k + 1 == substeps else (t.float() + (end - t.float()) * (k + 1) / substeps).round().long()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = call(teacher, x, cond, s, text)
+        x = ddim_step(out, x, s, s2, "epsilon")
+    return x
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--teacher", required=True, help="teacher checkpoint (.pt with 'model')")
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "runs" / "student"))
+    ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--teacher-substeps", type=int, default=4)
+    ap.add_argument("--iters", type=int, default=600)
+    ap.add_argument("--batch", type=int, default=24)
+    ap.add_argument("--lr", type=float, default=5e-5)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--ckpt-every", type=int, default=100)
+    ap.add_argument("--resume", default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--val", type=int, default=48, help="held-out pairs for the EPE check")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    rng = np.random.default_rng(a.seed)
+    out = pathlib.Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = ltm_data.System2Pairs(a.data, seed=a.seed)
+    side = data.size
+    print(f"data: {data.describe()}", flush=True)
+
+    teacher = N.make_unet(side)
+    tk = torch.load(a.teacher, map_location="cpu")
+    teacher.load_state_dict({k: v.float() for k, v in tk["model"].items()})
+    teacher.eval().requires_grad_(False)
+    student = N.make_unet(side)
+    student.load_state_dict(teacher.state_dict())
+    opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
+    start, log = 0, []
+    if a.resume:
+        ck = torch.load(a.resume, map_location="cpu")
+        student.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+        if "opt" in ck:
+            opt.load_state_dict(ck["opt"])
+        start, log = ck.get("iter", 0), ck.get("log", [])
+        print(f"resumed at {start}", flush=True)
+
+    ts = torch.tensor(leading(a.steps) + [-1])
+    vrgb, vprev, vtgt, vtext = data.batch(a.val, np.random.default_rng(123), train=False, corrupt=False)
+    vcond = torch.cat([vrgb, vprev], 1)
+
+    def validate():
+        g = torch.Generator().manual_seed(7)
+        student.eval()
+        e = epe(sample(student, vcond, vtext, a.steps, "v_prediction", g), vtgt, side)
+        student.train()
+        return e
+
+    if start == 0:
+        g = torch.Generator().manual_seed(7)
+        base = {
+            "teacher_25_epe_px": epe(sample(teacher, vcond, vtext, 25, "epsilon", g), vtgt, side),
+            f"teacher_{a.steps}_epe_px": epe(sample(teacher, vcond, vtext, a.steps, "epsilon",
+                                                    torch.Generator().manual_seed(7)), vtgt, side),
+            "zero_motion_epe_px": epe(torch.zeros_like(vtgt), vtgt, side),
+        }
+        print(f"baselines: {base}", flush=True)
+        log.append({"iter": 0, **base})
+
+    student.train()
+    t0 = time.time()
+    for it in range(start, a.iters):
+        lr = a.lr * min(1.0, (it + 1) / 50) * 0.5 * (1 + math.cos(math.pi * it / a.iters))
+        for g in opt.param_groups:
+            g["lr"] = lr
+        rgb, prev, x0, text = data.batch(a.batch, rng, train=True)
+        cond = torch.cat([rgb, prev], 1)
+        n = torch.from_numpy(rng.integers(a.steps, size=a.batch))
+        t, tp = ts[n], ts[n + 1]
+        at = a_of(t)
+        eps = torch.randn_like(x0)
+        # the first student step starts from pure noise at inference; train it on that
+        first = (n == 0).view(-1, 1, 1, 1)
+        xt = torch.where(first, eps, at.sqrt() * x0 + (1 - at).sqrt() * eps)
+        xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps)
+        apv = a_of(tp)
+        c = ((1 - apv) / (1 - at)).sqrt()
+        x0_tgt = torch.where(tp.view(-1, 1, 1, 1) < 0, xtp, (xtp - c * xt) / (apv.sqrt() - c * at.sqrt()))
+        eps_tgt = (xt - at.sqrt() * x0_tgt) / (1 - at).sqrt()
+        v_tgt = at.sqrt() * eps_tgt - (1 - at).sqrt() * x0_tgt
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            v = call(student, xt, cond, t, text)
+        loss = torch.nn.functional.mse_loss(v, v_tgt)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
+        opt.step()
+        if it % 10 == 0:
+            el = time.time() - t0
+            print(f"it {it} loss {loss.item():.4f} lr {lr:.2e} {el / max(1, it - start + 1):.2f}s/it", flush=True)
+            log.append({"iter": it, "loss": float(loss.item()), "elapsed_s": el})
+        if (it + 1) % a.ckpt_every == 0 or it + 1 == a.iters:
+            e = validate()
+            log.append({"iter": it + 1, "student_epe_px": e[0], "student_epe_moving_px": e[1]})
+            ck = {"model": student.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log,
+                  "args": vars(a), "prediction": "v_prediction", "steps": a.steps}
+            tmp = out / "ckpt.pt.partial"
+            torch.save(ck, tmp)
+            tmp.replace(out / "ckpt.pt")
+            (out / "log.json").write_text(json.dumps(log, indent=1))
+            print(f"checkpoint at {it + 1}: student {a.steps}-step EPE {e[0]:.3f} px, moving {e[1]:.3f} px", flush=True)
+
+
+if __name__ == "__main__":
+    main()
