@@ -2,7 +2,6 @@
 //! Everything here may allocate and do I/O; nothing here is linked into firmware.
 
 pub mod cli;
-pub mod ltm_h;
 pub mod manifest;
 pub mod policy;
 pub use ltm_sim::npy;

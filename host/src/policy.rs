@@ -395,7 +395,7 @@ impl LtmPolicy<'_> {
         let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, shape.width, shape.height)?;
         let ctl = self.ctl.as_mut().context("policy already finished")?;
         ctl.system1_mut().hand = match self.factory.kind {
-            Kind::LtmH => Some(crate::ltm_h::for_env(env, &cam)?),
+            Kind::LtmH => Some(ltm_sim::ltm_h::for_env(env, &cam)?),
             _ => None,
         };
         ctl.reset(self.seed.wrapping_mul(1000), text)?;

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use ltm_core::camera::Pinhole;
 use ltm_core::ltm_h::{LtmH, LtmHConfig};
-use ltm_sim::{Camera, Env};
+use crate::{Camera, Env};
 
 /// Bodies that move with the fingertips (the end-effector site is between the fingers).
 pub const GRIPPER_BODIES: [&str; 3] = ["hand", "finger_left", "finger_right"];
@@ -39,6 +39,6 @@ pub fn for_env(env: &Env, cam: &Camera) -> Result<LtmH> {
     for id in body_ids(env, &STATIC_BODIES)? {
         cfg.static_ids.push(id).map_err(|_| anyhow::anyhow!("too many static bodies"))?;
     }
-    cfg.action_scale = ltm_sim::arm::ACTION_SCALE as f32;
+    cfg.action_scale = crate::arm::ACTION_SCALE as f32;
     Ok(LtmH::new(cfg)?)
 }
