@@ -100,3 +100,100 @@ fn tract_allocations_per_call_are_measured() {
     let (n, bytes) = measure("ViT-T 64 (tract)", 5, || vit.act(&obs, &mut a).unwrap());
     assert!(n <= 450 && bytes <= 8_000_000, "ViT-T call now makes {n} allocations, {bytes} bytes");
 }
+
+/// A pinhole camera looking straight down at the table from 1 m (z up world).
+fn top_camera(shape: ImageShape) -> ltm_core::camera::Pinhole {
+    let f = shape.width as f32;
+    // camera x = world x, camera y (up) = world y, camera z (backwards) = world z
+    let rot = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    ltm_core::camera::Pinhole::from_mujoco(
+        shape.width,
+        shape.height,
+        f,
+        f,
+        shape.width as f32 / 2.0,
+        shape.height as f32 / 2.0,
+        [0.0, 0.45, 1.0],
+        rot,
+    )
+    .unwrap()
+}
+
+#[test]
+fn controller_loop_allocates_nothing_after_init() {
+    use ltm_core::control::{
+        ActionMapper, Controller, ControllerBuffers, ControllerConfig, Observation, PrevMotion, Safety,
+    };
+    use ltm_core::flow::{DenseFlow, FlowConfig, scratch_len};
+    use ltm_core::ltm_h::{LtmH, LtmHConfig};
+
+    fn run<M: ActionMapper>(shape: ImageShape, mapper: M) -> (u64, u64, u64) {
+        let (n_in, n_out) = System2Buffers::lens(shape);
+        let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
+        let den = ClosedFormDenoiser { shape, calls: 0, nan_at: None };
+        let ddim = DdimConfig { steps: 4, ..Default::default() };
+        let s2 = System2::new(den, ddim, System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let mut scratch = vec![0.0f32; scratch_len(shape)];
+        let flow = DenseFlow::new(shape, FlowConfig::FAST, &mut scratch).unwrap();
+        let (nf, np, ns) = ControllerBuffers::lens(shape);
+        let (mut fc, mut pv, mut st) = (vec![f16::ZERO; nf], vec![f16::ZERO; np], vec![0u8; ns]);
+        let text = vec![f16::from_f32(0.01); TEXT_EMBED_DIM];
+        let cfg = ControllerConfig {
+            replan_every: 10,
+            prev_motion: PrevMotion::Estimated,
+            early_replan: true,
+            min_replan_gap: 2,
+            seed: 1,
+            safety: Safety { workspace: [[-0.35, 0.35], [0.2, 0.72], [0.0, 0.45]], action_scale: 0.01 },
+        };
+        let bufs = ControllerBuffers { forecast: &mut fc, prev: &mut pv, start_rgb: &mut st };
+        let mut ctl = Controller::new(cfg, s2, mapper, Some(flow), &text, bufs).unwrap();
+        let frames: Vec<Vec<u8>> = (0..4).map(|p| synthetic_frame(shape.height, shape.width, p)).collect();
+        let depth = vec![1.0f32; shape.pixels()];
+        // a "gripper" blob (id 5) in the middle, an object (id 7) beside it, table (id 1) elsewhere
+        let seg: Vec<i32> = (0..shape.pixels())
+            .map(|i| {
+                let (r, c) = (i / shape.width, i % shape.width);
+                if (r as f32 - shape.height as f32 / 2.0).abs() < 4.0
+                    && (c as f32 - shape.width as f32 / 2.0).abs() < 4.0
+                {
+                    5
+                } else if (r as f32 - shape.height as f32 / 2.0).abs() < 4.0 && c < 8 {
+                    7
+                } else {
+                    1
+                }
+            })
+            .collect();
+        let (r, n, bytes) = count_allocs(|| {
+            let mut forecasts = 0;
+            for step in 0..40 {
+                let obs = Observation {
+                    rgb: &frames[step % frames.len()],
+                    depth: Some(&depth),
+                    seg: Some(&seg),
+                    ee: [0.0, 0.45, 0.1],
+                };
+                let d = ctl.step(&obs, None);
+                assert!(d.fault.is_none(), "step {step}: {:?}", d.fault);
+                forecasts += u64::from(d.forecast);
+            }
+            forecasts
+        });
+        (r, n, bytes)
+    }
+    for shape in [PROFILE_64, PROFILE_128] {
+        let mut vit_in = vec![f16::ZERO; config::vit_input_len(shape)];
+        let s1 = LearnedSystem1::new(ConstHead(shape), &mut vit_in).unwrap();
+        let (forecasts, n, bytes) = run(shape, s1);
+        assert!(forecasts >= 4);
+        assert_eq!((n, bytes), (0, 0), "{shape:?} LTM-S loop: {n} allocations ({bytes} bytes) in 40 steps");
+
+        let mut hcfg = LtmHConfig::new(top_camera(shape));
+        hcfg.gripper_ids.push(5).unwrap();
+        hcfg.static_ids.push(1).unwrap();
+        let (forecasts, n, bytes) = run(shape, LtmH::new(hcfg).unwrap());
+        assert!(forecasts >= 4);
+        assert_eq!((n, bytes), (0, 0), "{shape:?} LTM-H loop: {n} allocations ({bytes} bytes) in 40 steps");
+    }
+}

@@ -1,0 +1,76 @@
+//! The LangToMo policies in the simulator: same seed ⇒ identical episode, and models that do
+//! not match the manifest are refused.
+
+use ltm_host::policy::{Factory, Kind, LtmArgs, PrevFlow, default_models_dir};
+use ltm_sim::{Env, Policy, Renderer, Task};
+
+fn args(steps: usize, prev_flow: PrevFlow) -> LtmArgs {
+    LtmArgs {
+        model: "teacher".into(),
+        steps: Some(steps),
+        prev_flow,
+        k: 5,
+        models: default_models_dir(),
+        model_threads: 1,
+    }
+}
+
+/// The first `n` actions of an episode under `kind`, and the System-2 call count.
+fn actions(kind: Kind, a: &LtmArgs, task: Task, seed: u64, n: usize) -> (Vec<[f32; 4]>, usize) {
+    let factory = Factory::new(kind, a, 64).unwrap();
+    let mut env = Env::new(task, seed).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let mut p = factory.policy(task, "corner_right", seed).unwrap();
+    let mut out = vec![];
+    for _ in 0..n {
+        let f = r.render(env.data_mut(), cam).unwrap();
+        let act = p.act(&env, Some(&f)).unwrap();
+        assert!(act.iter().all(|v| v.is_finite() && v.abs() <= 1.0), "{act:?}");
+        env.step(act);
+        out.push(act);
+    }
+    let stats = p.stats().unwrap();
+    assert!(stats.faults.is_empty(), "{:?}", stats.faults);
+    (out, stats.system2_ms.len())
+}
+
+#[test]
+fn same_seed_gives_the_same_episode() {
+    for prev in [PrevFlow::Core, PrevFlow::Gt] {
+        let a = args(2, prev);
+        let (one, calls) = actions(Kind::LtmH, &a, Task::PickRed, 4, 16);
+        assert!(calls >= 16 / 5, "System 2 ran {calls} times in 16 steps with k = 5");
+        let (two, _) = actions(Kind::LtmH, &a, Task::PickRed, 4, 16);
+        assert_eq!(one, two, "{prev:?}");
+        let (other, _) = actions(Kind::LtmH, &a, Task::PickRed, 5, 16);
+        assert_ne!(one, other, "another seed changes the scene and the noise");
+    }
+}
+
+#[test]
+fn a_model_that_is_not_in_the_manifest_is_refused() {
+    let mut a = args(2, PrevFlow::Zero);
+    a.model = "no-such-variant".into();
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("no system2 model \"no-such-variant\""), "{e:#}");
+    let e = Factory::new(Kind::LtmH, &args(2, PrevFlow::Zero), 128).unwrap_err();
+    assert!(format!("{e:#}").contains("at 128 px"), "{e:#}");
+    let mut a = args(2, PrevFlow::Zero);
+    a.models = std::env::temp_dir().join("ltm-no-manifest-here");
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("manifest"), "{e:#}");
+}
+
+#[test]
+fn a_tampered_model_file_is_refused() {
+    let dir = std::env::temp_dir().join(format!("ltm-manifest-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(default_models_dir().join("manifest.json"), dir.join("manifest.json")).unwrap();
+    std::fs::write(dir.join("system2_teacher64.onnx"), b"not a model").unwrap();
+    let mut a = args(2, PrevFlow::Zero);
+    a.models = dir.clone();
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("does not match the manifest"), "{e:#}");
+    std::fs::remove_dir_all(&dir).ok();
+}
