@@ -1,9 +1,13 @@
 """Exports trained checkpoints to ONNX with golden I/O (onnxruntime) and a model card.
 
-Run:  models/.venv/bin/python models/export_trained.py --system2 models/runs/system2/ckpt.pt
+Run:  models/.venv/bin/python models/export_trained.py --system2 models/runs/system2/ckpt.pt \
+          --variant teacher --steps 25 --form fp16w --resume-copy
+      models/.venv/bin/python models/export_trained.py --system2 models/runs/student/ckpt.pt \
+          --variant student --steps 4 --prediction v_prediction --name system2_student64 --quant int8w
       models/.venv/bin/python models/export_trained.py --system1 models/runs/system1/ckpt.pt
-Writes models/trained/{system2_teacher64,vit64}.onnx, *_golden_*.npy, MODEL_CARD_*.md and a small
-fp16 weights checkpoint (*.resume.pt) that the next training session resumes from.
+Writes models/trained/<name>.onnx, <name>_golden_*.npy, MODEL_CARD_<name>.md, registers each
+file in manifest.json (which the host reads and checks), and optionally fp16 weights to resume
+training from (<name>.resume.pt).
 """
 import argparse
 import hashlib
@@ -16,6 +20,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 import ltm_contract as C
 import ltm_nets as N
+import quantize
 from export_probe import export, golden
 
 OUT = pathlib.Path(__file__).parent / "trained"
@@ -61,62 +66,124 @@ def card(path, title, lines):
     path.write_text(f"# {title}\n\n" + "\n".join(lines) + "\n")
 
 
+def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
+    log = ck["log"]
+    el = max((r.get("elapsed_s", 0) for r in log), default=0)
+    vals = [r for r in log if "val_loss" in r]
+    lines = [
+        f"- files: {', '.join(f'`{x}`' for x in files)} (manifest variant `{variant}`)",
+        f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode); "
+        f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1)",
+        f"- training: {ck['iter']} iterations, batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast, "
+        f"~{el / 60:.0f} min wall time in the last run on 2 CPU cores; data `{ck['args']['data']}` "
+        "(simulator episodes, host/sim/DATASET.md; held-out seeds 0-4 never trained on)",
+    ]
+    if variant == "teacher":
+        lines.append(f"- objective: DDPM ε, 1000 steps, linear betas 1e-4..0.02; final validation ε-MSE "
+                     f"{vals[-1]['val_loss'] if vals else float('nan'):.4f}")
+        lines.append("- command: `models/.venv/bin/python models/train_system2.py --data models/data/sim64 --iters 3000` "
+                     "(resumable: `--resume`)")
+    else:
+        ta = ck["args"]
+        lines.append(f"- distilled from the teacher by `models/distill_system2.py` ({ta['steps']} student steps, "
+                     f"{ta['teacher_substeps']} teacher DDIM steps per student step, v-prediction)")
+        lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data models/data/sim64 "
+                     f"--teacher models/runs/system2/ckpt.pt --iters {ta['iters']}`")
+    metrics = OUT / "metrics_system2.md"
+    if metrics.exists():
+        lines += ["", "## Pixel-motion error (all System-2 models)", "", metrics.read_text().strip()]
+    lines += ["", "Golden I/O (`*_golden_*.npy`, onnxruntime) is checked through tract by "
+              "`cargo test -p ltm-tests --test trained_golden`."]
+    return lines
+
+
+def export_system2(a, out, rng, s):
+    ck = torch.load(a.system2, map_location="cpu")
+    unet = N.make_unet(s)
+    unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+    m = N.UnetContract(unet).eval()
+    sample = rng.uniform(-1, 1, (1, C.UNET_IN_CHANNELS, s, s)).astype(np.float32)
+    t = np.array([480.0], np.float32)
+    text = rng.normal(0, 0.05, (1, C.TEXT_TOKENS, C.TEXT_EMBED_DIM)).astype(np.float32)
+    args = (torch.from_numpy(sample), torch.from_numpy(t), torch.from_numpy(text))
+    name = a.name
+    p = out / f"{name}.onnx"
+    export(m, args, C.UNET_INPUTS, C.UNET_OUTPUT, p)
+    files = [p.name]
+    if a.form != "fp32":
+        quantize.compress_file(p, p, a.form)
+    golden(p, {"sample": sample, "timestep": t, "text": text}, name, out)
+    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, form=a.form, params=N.n_params(unet)))
+    if a.quant:
+        q = out / f"{name}_{a.quant}.onnx"
+        quantize.compress_file(p, q, a.quant)
+        golden(q, {"sample": sample, "timestep": t, "text": text}, q.stem, out)
+        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, form=a.quant,
+                                 params=N.n_params(unet)))
+        files.append(q.name)
+    f = flops(m, args)
+    if a.resume_copy:
+        torch.save({"model": {k: v.half() for k, v in unet.state_dict().items()}, "iter": ck["iter"], "log": ck["log"]},
+                   out / f"{name}.resume.pt")
+        files.append(f"{name}.resume.pt")
+    title = f"System 2 {a.variant} U-Net ({s}x{s}, {a.steps} DDIM steps)"
+    card(out / f"MODEL_CARD_{name}.md", title, system2_card(a, ck, unet, f, name, a.variant, a.steps, a.prediction, files))
+    print("exported", files)
+
+
+def export_system1(a, out, rng, s):
+    ck = torch.load(a.system1, map_location="cpu")
+    vit = N.VitT(s)
+    vit.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+    vit.eval()
+    obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
+    name = a.name1
+    p = out / f"{name}.onnx"
+    export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
+    golden(p, {"obs": obs}, name, out)
+    register(out, vit_entry(name, s, params=N.n_params(vit)))
+    f = flops(vit, (torch.from_numpy(obs),))
+    vals = [r for r in ck["log"] if "val_mse" in r]
+    lines = [
+        f"- file: `{p.name}` (manifest role `system1`)",
+        f"- parameters: {N.n_params(vit):,}; FLOPs per call: {f / 1e9:.3f} GFLOP; patch 8, width 192, 6 layers, "
+        "3 heads, tanh head",
+        f"- training: {ck['iter']} iterations, batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast with "
+        f"the patch embedding in fp32; data `{ck['args']['data']}`: scripted-expert episodes, input "
+        "[exact y(i,i+k), x_i, x_(i+j)] for j in the k-step window, target the expert's action",
+        f"- final validation action MSE (held-out seeds 0-4): {vals[-1]['val_mse'] if vals else float('nan'):.4f}",
+        "- command: `models/.venv/bin/python models/train_system1.py --data models/data/sim64 --iters 2000`",
+    ]
+    metrics = OUT / "metrics_system1.md"
+    if metrics.exists():
+        lines += ["", metrics.read_text().strip()]
+    card(out / f"MODEL_CARD_{name}.md", f"System 1 ViT-T ({s}x{s})", lines)
+    print("exported", p)
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--system2")
-    ap.add_argument("--system1")
-    ap.add_argument("--name2", default="system2_teacher64")
+    ap.add_argument("--system2", help="System-2 checkpoint (.pt)")
+    ap.add_argument("--variant", default="teacher", choices=["teacher", "student"])
+    ap.add_argument("--steps", type=int, default=C.TEACHER_DDIM_STEPS)
+    ap.add_argument("--prediction", default="epsilon", choices=["epsilon", "v_prediction"])
+    ap.add_argument("--name", default="system2_teacher64")
+    ap.add_argument("--form", default="fp32", choices=["fp32", "fp16w", "int8w"], help="weights of the main file")
+    ap.add_argument("--quant", default=None, choices=["int8w", "fp16w"], help="also export a <variant>-quant form")
+    ap.add_argument("--resume-copy", action="store_true", help="also write fp16 weights to resume training from")
+    ap.add_argument("--system1", help="System-1 checkpoint (.pt)")
+    ap.add_argument("--name1", default="system1_vit64")
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args()
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
-    s = C.PROFILE_64
     if a.system2:
-        ck = torch.load(a.system2, map_location="cpu")
-        unet = N.make_unet(s)
-        unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
-        m = N.UnetContract(unet).eval()
-        sample = rng.uniform(-1, 1, (1, C.UNET_IN_CHANNELS, s, s)).astype(np.float32)
-        t = np.array([480.0], np.float32)
-        text = rng.normal(0, 0.05, (1, C.TEXT_TOKENS, C.TEXT_EMBED_DIM)).astype(np.float32)
-        args = (torch.from_numpy(sample), torch.from_numpy(t), torch.from_numpy(text))
-        p = out / f"{a.name2}.onnx"
-        export(m, args, C.UNET_INPUTS, C.UNET_OUTPUT, p)
-        golden(p, {"sample": sample, "timestep": t, "text": text}, a.name2, out)
-        f = flops(m, args)
-        torch.save({"model": {k: v.half() for k, v in unet.state_dict().items()}, "iter": ck["iter"], "log": ck["log"]},
-                   out / f"{a.name2}.resume.pt")
-        log = ck["log"]
-        vals = [r for r in log if "val_loss" in r]
-        el = max((r.get("elapsed_s", 0) for r in log), default=0)
-        card(out / f"MODEL_CARD_{a.name2}.md", f"System 2 teacher U-Net ({s}x{s})", [
-            f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode)",
-            f"- training iterations: {ck['iter']}, batch {ck['args']['batch']}, lr {ck['args']['lr']}, "
-            f"bf16 autocast: {not ck['args']['fp32']}; wall time of the last session ~{el / 60:.0f} min on 2 CPU cores",
-            f"- data: `{ck['args']['data']}` (simulator episodes, host/sim/DATASET.md)",
-            f"- final validation ε-MSE: {vals[-1]['val_loss'] if vals else float('nan'):.4f} (held-out seeds)",
-            "- objective: DDPM ε, 1000 steps, linear betas 1e-4..0.02; sample with DDIM (25 steps)",
-            "- command: see models/train_system2.py docstring; exported by models/export_trained.py",
-        ])
-        print("exported", p)
+        if a.quant and a.form != "fp32":
+            raise SystemExit("--quant compresses the fp32 export: use it with --form fp32")
+        export_system2(a, out, rng, C.PROFILE_64)
     if a.system1:
-        ck = torch.load(a.system1, map_location="cpu")
-        vit = N.VitT(s)
-        vit.load_state_dict({k: v.float() for k, v in ck["model"].items()})
-        vit.eval()
-        obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
-        p = out / "vit64.onnx"
-        export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
-        golden(p, {"obs": obs}, "vit64", out)
-        f = flops(vit, (torch.from_numpy(obs),))
-        vals = [r for r in ck["log"] if "val_mse" in r]
-        card(out / "MODEL_CARD_vit64.md", f"System 1 ViT-T ({s}x{s})", [
-            f"- parameters: {N.n_params(vit):,}; FLOPs per call: {f / 1e9:.3f} GFLOP",
-            f"- training iterations: {ck['iter']}; data `{ck['args']['data']}`",
-            f"- final validation action MSE: {vals[-1]['val_mse'] if vals else float('nan'):.4f}",
-        ])
-        print("exported", p)
+        export_system1(a, out, rng, C.PROFILE_64)
 
 
 if __name__ == "__main__":

@@ -72,7 +72,8 @@ pub enum PrevFlow {
 /// Controller options shared by `host run` and `host eval`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct LtmArgs {
-    /// System-2 model: a `variant` from the manifest (teacher, student, student-quant).
+    /// System-2 model: a `variant` from the manifest (teacher, student, student-quant), or
+    /// `oracle` (the simulator's exact motion of the expert's next k steps: System 1's ceiling).
     #[arg(long, default_value = "student")]
     pub model: String,
     /// DDIM steps; default: the step count the manifest gives the model.
@@ -106,12 +107,16 @@ pub enum AnyForecaster {
     Unet(Box<Sys2>, Vec<f64>),
     /// Zero motion (`sys1-only`).
     Zero(ZeroForecast, Vec<f64>),
+    /// `--model oracle`: the simulator's exact motion of what the scripted expert would do
+    /// over the next k steps, written in by the policy before each forecast step (an upper
+    /// bound for System 1, not a deployable System 2).
+    Oracle(ImageShape, Vec<f16>, Vec<f64>),
 }
 
 impl AnyForecaster {
     fn times(&mut self) -> &mut Vec<f64> {
         match self {
-            AnyForecaster::Unet(_, t) | AnyForecaster::Zero(_, t) => t,
+            AnyForecaster::Unet(_, t) | AnyForecaster::Zero(_, t) | AnyForecaster::Oracle(_, _, t) => t,
         }
     }
 }
@@ -121,6 +126,7 @@ impl Forecaster for AnyForecaster {
         match self {
             AnyForecaster::Unet(s, _) => s.shape(),
             AnyForecaster::Zero(z, _) => z.0,
+            AnyForecaster::Oracle(s, _, _) => *s,
         }
     }
     fn forecast(
@@ -135,6 +141,14 @@ impl Forecaster for AnyForecaster {
         let r = match self {
             AnyForecaster::Unet(s, _) => s.forecast(frame, prev, text, seed, out),
             AnyForecaster::Zero(z, _) => z.forecast(frame, prev, text, seed, out),
+            AnyForecaster::Oracle(_, f, _) => {
+                if f.len() == out.len() {
+                    out.copy_from_slice(f);
+                    Ok(())
+                } else {
+                    Err(Error::Config("oracle forecast was not provided"))
+                }
+            }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if matches!(self, AnyForecaster::Unet(..)) {
@@ -190,6 +204,7 @@ fn leak<T: Clone>(v: T, n: usize) -> &'static mut [T] {
 #[derive(Debug)]
 pub struct Factory {
     kind: Kind,
+    oracle: bool,
     args: LtmArgs,
     shape: ImageShape,
     unet: Option<ModelEntry>,
@@ -206,8 +221,10 @@ impl Factory {
     pub fn new(kind: Kind, args: &LtmArgs, size: usize) -> Result<Self> {
         let shape = ImageShape { height: size, width: size };
         let manifest = Manifest::read(&args.models)?;
+        let oracle = args.model == "oracle" && kind != Kind::Sys1Only;
         let unet = match kind {
             Kind::Sys1Only => None,
+            _ if oracle => None,
             _ => Some(manifest.system2(&args.model, size)?),
         };
         let vit = match kind {
@@ -224,6 +241,7 @@ impl Factory {
         }
         Ok(Factory {
             kind,
+            oracle,
             args: args.clone(),
             shape,
             unet,
@@ -242,7 +260,11 @@ impl Factory {
 
     /// One line describing the models in use.
     pub fn describe(&self) -> String {
-        let u = self.unet.as_ref().map_or("none".into(), |u| format!("{} ({} DDIM steps)", u.file, self.steps));
+        let u = match (&self.unet, self.oracle) {
+            (Some(u), _) => format!("{} ({} DDIM steps)", u.file, self.steps),
+            (None, true) => "oracle (exact motion of the scripted expert's next k steps)".into(),
+            (None, false) => "none".into(),
+        };
         let v = match self.kind {
             Kind::LtmH => "LTM-H (depth + segmentation)".into(),
             _ => self.vit.as_ref().map_or("none".into(), |v| v.file.clone()),
@@ -281,6 +303,7 @@ impl Factory {
                 let ddim = DdimConfig { steps: self.steps, prediction: u.prediction()?, ..Default::default() };
                 AnyForecaster::Unet(Box::new(System2::new(net, ddim, bufs)?), vec![])
             }
+            None if self.oracle => AnyForecaster::Oracle(shape, vec![], vec![]),
             None => AnyForecaster::Zero(ZeroForecast(shape), vec![]),
         };
         let vit = match &self.vit {
@@ -332,6 +355,8 @@ impl Factory {
             past: None,
             record: false,
             instruction: None,
+            shadow: self.oracle.then(|| ltm_sim::Expert::new(task)),
+            taken: vec![],
             forecasts: vec![],
             stats: PolicyStats::default(),
         })
@@ -365,6 +390,10 @@ pub struct LtmPolicy<'f> {
     past: Option<(Frame, Vec<Pose>)>,
     record: bool,
     instruction: Option<String>,
+    /// `--model oracle`: the expert run alongside on the real episode (its actions unused)...
+    shadow: Option<ltm_sim::Expert>,
+    /// ...and the actions taken so far, to replay the episode into a copy and look ahead.
+    taken: Vec<[f32; 4]>,
     /// `(control step, encoded forecast)` of every System-2 call, when recording.
     pub forecasts: Vec<(usize, Vec<f16>)>,
     stats: PolicyStats,
@@ -439,6 +468,15 @@ impl Policy for LtmPolicy<'_> {
             }
             _ => None,
         };
+        if let Some(sh) = &mut self.shadow {
+            sh.act(env)?; // advances the expert's phase with the real episode
+            if ctl.forecast_due() {
+                let flow = oracle_motion(self.task, self.seed, &self.taken, sh, self.factory.args.k, &cam, frame, env)?;
+                if let AnyForecaster::Oracle(_, f, _) = ctl.system2_mut() {
+                    *f = flow;
+                }
+            }
+        }
         let step = env.steps();
         let n2 = ctl.system2_mut().times().len();
         let d = ctl.step(&obs, gt_prev.as_deref());
@@ -448,6 +486,9 @@ impl Policy for LtmPolicy<'_> {
         }
         if let Some(&t) = ctl.system1().times.last() {
             self.stats.system1_ms.push(t);
+        }
+        if self.shadow.is_some() {
+            self.taken.push(d.action);
         }
         if d.forecast {
             if self.factory.args.prev_flow == PrevFlow::Gt {
@@ -470,6 +511,47 @@ impl Policy for LtmPolicy<'_> {
     fn stats(&self) -> Option<PolicyStats> {
         Some(self.stats.clone())
     }
+}
+
+/// The exact motion y(i, i+k) of the scripted expert's next `k` steps from the current state:
+/// the episode is replayed into a fresh copy (physics is deterministic), a copy of the shadow
+/// expert acts on it, and the body poses after `k` steps give the motion of every pixel.
+#[allow(clippy::too_many_arguments)]
+fn oracle_motion(
+    task: Task,
+    seed: u64,
+    taken: &[[f32; 4]],
+    shadow: &ltm_sim::Expert,
+    k: usize,
+    cam: &Camera,
+    frame: &Frame,
+    env: &Env,
+) -> Result<Vec<f16>> {
+    let mut copy = Env::new(task, seed)?;
+    for a in taken {
+        copy.step(*a);
+    }
+    if copy.state_hash() != env.state_hash() {
+        bail!("oracle: replaying the episode did not reproduce its state");
+    }
+    let mut ex = shadow.clone();
+    for _ in 0..k {
+        if copy.status().is_done() {
+            break;
+        }
+        let a = ex.act(&copy)?;
+        copy.step(a);
+    }
+    let m = pixel_motion(cam, frame, &env.body_poses(), cam, frame, &copy.body_poses())?;
+    let mut enc = vec![f16::ZERO; 2 * m.dx.len()];
+    let (u, v) = enc.split_at_mut(m.dx.len());
+    for (o, d) in u.iter_mut().zip(&m.dx) {
+        *o = f16::from_f32(motion::encode(*d, cam.width));
+    }
+    for (o, d) in v.iter_mut().zip(&m.dy) {
+        *o = f16::from_f32(motion::encode(*d, cam.height));
+    }
+    Ok(enc)
 }
 
 /// Zero motion, encoded, for `shape` (what a forecast shows before the first call).

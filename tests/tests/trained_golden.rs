@@ -1,33 +1,54 @@
-//! The trained networks in models/trained/ (exported by models/export_trained.py) run in
-//! tract as they do in onnxruntime. Tolerance as for the probes: 5e-3 absolute for the U-Net
-//! (f16 inputs and output store), see tract_golden.rs.
+//! Every model in models/trained/manifest.json (exported by models/export_trained.py) runs in
+//! tract as it does in onnxruntime, on the golden I/O written next to it, and matches its
+//! manifest entry (hash, contract, step count). Tolerances as for the probes (tract_golden.rs):
+//! 5e-3 absolute for U-Nets (f16 inputs and output store), 1e-3 for the ViT-T.
 
 use half::f16;
-use ltm_core::config::PROFILE_64;
-use ltm_core::model::Denoiser;
-use ltm_core::tract_rt::TractUnet;
+use ltm_core::config::{ACTION_DIM, PROFILE_64};
+use ltm_core::model::{ActionHead, Denoiser};
+use ltm_core::tract_rt::{TractUnet, TractVit};
+use ltm_host::manifest::Manifest;
 use ltm_host::npy;
 use ltm_tests::{max_abs_diff, repo, to_f16};
 
-fn trained(name: &str) -> std::path::PathBuf {
-    repo().join("models/trained").join(name)
-}
-
-fn arr(name: &str) -> Vec<f32> {
-    npy::read::<f32>(trained(name)).unwrap().data
+fn arr(dir: &std::path::Path, name: &str) -> Vec<f32> {
+    npy::read::<f32>(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e:#}")).data
 }
 
 #[test]
-fn system2_teacher_matches_onnxruntime() {
-    let p = "system2_teacher64";
-    let mut unet = TractUnet::load(trained(&format!("{p}.onnx")), PROFILE_64).unwrap();
-    let sample = arr(&format!("{p}_golden_sample.npy"));
-    let t = arr(&format!("{p}_golden_timestep.npy"));
-    let text = arr(&format!("{p}_golden_text.npy"));
-    let want = arr(&format!("{p}_golden_out.npy"));
-    let mut out = vec![f16::ZERO; want.len()];
-    unet.denoise(&to_f16(&sample), t[0] as u32, &to_f16(&text), &mut out).unwrap();
-    let err = max_abs_diff(out.iter().map(|v| v.to_f32()), want.iter().copied());
-    println!("{p} tract vs onnxruntime: max abs err {err:.2e}");
-    assert!(err <= 5e-3, "max abs err {err}");
+fn every_manifest_model_matches_onnxruntime() {
+    let dir = repo().join("models/trained");
+    let m = Manifest::read(&dir).unwrap();
+    assert!(m.models.iter().any(|e| e.role == "system2"), "no System-2 model in the manifest");
+    for e in &m.models {
+        let stem = e.file.trim_end_matches(".onnx");
+        match e.role.as_str() {
+            "system2" => {
+                // checks hash, contract, steps
+                m.system2(&e.variant, e.size).unwrap();
+                let mut unet = TractUnet::load(&e.path, PROFILE_64).unwrap();
+                let sample = arr(&dir, &format!("{stem}_golden_sample.npy"));
+                let t = arr(&dir, &format!("{stem}_golden_timestep.npy"));
+                let text = arr(&dir, &format!("{stem}_golden_text.npy"));
+                let want = arr(&dir, &format!("{stem}_golden_out.npy"));
+                let mut out = vec![f16::ZERO; want.len()];
+                unet.denoise(&to_f16(&sample), t[0] as u32, &to_f16(&text), &mut out).unwrap();
+                let err = max_abs_diff(out.iter().map(|v| v.to_f32()), want.iter().copied());
+                println!("{stem} tract vs onnxruntime: max abs err {err:.2e}");
+                assert!(err <= 5e-3, "{stem}: max abs err {err}");
+            }
+            "system1" => {
+                m.system1(e.size).unwrap();
+                let mut vit = TractVit::load(&e.path, PROFILE_64).unwrap();
+                let obs = arr(&dir, &format!("{stem}_golden_obs.npy"));
+                let want = arr(&dir, &format!("{stem}_golden_out.npy"));
+                let mut a = [0.0f32; ACTION_DIM];
+                vit.act(&to_f16(&obs), &mut a).unwrap();
+                let err = max_abs_diff(a.iter().copied(), want.iter().copied());
+                println!("{stem} tract vs onnxruntime: max abs err {err:.2e}");
+                assert!(err <= 1e-3, "{stem}: max abs err {err}");
+            }
+            r => panic!("{}: unknown role {r:?}", e.name),
+        }
+    }
 }

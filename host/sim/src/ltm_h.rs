@@ -1,10 +1,10 @@
 //! LTM-H's configuration from the simulated scene: the camera's matrices and which bodies
 //! are the gripper, the static scene and the arm (everything else is an object).
 
+use crate::{Camera, Env};
 use anyhow::{Context, Result};
 use ltm_core::camera::Pinhole;
 use ltm_core::ltm_h::{LtmH, LtmHConfig};
-use crate::{Camera, Env};
 
 /// Bodies that move with the fingertips (the end-effector site is between the fingers).
 pub const GRIPPER_BODIES: [&str; 3] = ["hand", "finger_left", "finger_right"];

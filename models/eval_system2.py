@@ -1,0 +1,91 @@
+"""Pixel-motion end-point error of exported System-2 models against the simulator's exact
+motion on held-out seeds (the validation split of ltm_data: seeds < 5 of every task x camera),
+run through onnxruntime with the core's DDIM sampler (leading spacing, clip 1, η = 0).
+
+Run:  models/.venv/bin/python models/eval_system2.py --data models/data/sim64 --pairs 96 \\
+          --model teacher:25 --model teacher:4 --model student:4 --model student-int8w:4
+A model spec is NAME:STEPS with NAME a manifest variant (models/trained/manifest.json) or a path
+to an .onnx file; the manifest gives the prediction type. Prints a Markdown table and writes
+JSON next to the manifest (--json).
+"""
+import argparse
+import json
+import pathlib
+import time
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+import ltm_contract as C
+import ltm_data
+from distill_system2 import a_of, epe, leading, x0_eps
+
+TRAINED = pathlib.Path(__file__).parent / "trained"
+
+
+def session(path, threads):
+    o = ort.SessionOptions()
+    o.intra_op_num_threads = threads
+    return ort.InferenceSession(str(path), o, providers=["CPUExecutionProvider"])
+
+
+def sample(sess, cond, text, steps, prediction, seed):
+    """DDIM from seeded noise, one sample at a time (the exported graphs have batch 1)."""
+    outs = []
+    g = torch.Generator().manual_seed(seed)
+    for b in range(cond.shape[0]):
+        x = torch.randn(1, 2, cond.shape[2], cond.shape[3], generator=g)
+        ts = leading(steps)
+        for i, t in enumerate(ts):
+            tp = ts[i + 1] if i + 1 < len(ts) else -1
+            feeds = {"sample": torch.cat([x, cond[b:b + 1]], 1).numpy(), "timestep": np.array([t], np.float32),
+                     "text": text[b:b + 1].numpy()}
+            out = torch.from_numpy(sess.run(None, feeds)[0])
+            x0, eps = x0_eps(out, x, a_of(t), prediction)
+            ap = a_of(tp)
+            x = ap.sqrt() * x0 + (1 - ap).sqrt() * eps
+        outs.append(x)
+    return torch.cat(outs)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--pairs", type=int, default=96)
+    ap.add_argument("--model", action="append", required=True, help="NAME:STEPS")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    data = ltm_data.System2Pairs(a.data, seed=0)
+    side = data.size
+    rgb, prev, tgt, text = data.batch(a.pairs, np.random.default_rng(2024), train=False, corrupt=False)
+    cond = torch.cat([rgb, prev], 1)
+    manifest = json.loads((TRAINED / "manifest.json").read_text())
+    rows = [{"model": "zero motion", "steps": 0, "epe_px": epe(torch.zeros_like(tgt), tgt, side)[0],
+             "epe_moving_px": epe(torch.zeros_like(tgt), tgt, side)[1], "ms_per_step": 0.0}]
+    for spec in a.model:
+        name, steps = spec.rsplit(":", 1)
+        entry = next((e for e in manifest["models"] if e["role"] == "system2" and e["variant"] == name), None)
+        path = TRAINED / entry["file"] if entry else pathlib.Path(name)
+        pred = entry["prediction"] if entry else ("v_prediction" if "student" in name else "epsilon")
+        sess = session(path, a.threads)
+        t0 = time.time()
+        x = sample(sess, cond, text, int(steps), pred, seed=11)
+        ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
+        e_all, e_mov = epe(x, tgt, side)
+        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "epe_px": e_all,
+                     "epe_moving_px": e_mov, "ms_per_step": ms, "bytes": path.stat().st_size})
+        print(rows[-1], flush=True)
+    print(f"\n{a.pairs} held-out pairs (seeds 0-4, every task x camera), {side} px, onnxruntime {a.threads} thread(s)\n")
+    print("| model | DDIM steps | EPE all px | EPE moving px | ORT ms/step |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['model']} | {r['steps']} | {r['epe_px']:.3f} | {r['epe_moving_px']:.3f} | {r['ms_per_step']:.1f} |")
+    if a.json:
+        pathlib.Path(a.json).write_text(json.dumps({"pairs": a.pairs, "rows": rows}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
