@@ -1,5 +1,5 @@
-//! Latency of the System-2 / System-1 workloads on the probe models (UNTRAINED; the
-//! architecture and sizes are the real ones, so the timings are too).
+//! Latency of the System-2 / System-1 workloads on the trained models in models/trained/
+//! (the System-2 timings are per U-Net call, so they hold for teacher and student alike).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -33,11 +33,14 @@ fn unet_denoise_step_64(c: &mut Criterion) {
     g.throughput(Throughput::Elements(shape.pixels() as u64));
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     for threads in [1usize, 2] {
-        let mut unet =
-            match TractUnet::load_with(repo().join("models/probe/unet64.onnx"), shape, &RunnerOptions { threads }) {
-                Ok(u) => u,
-                Err(e) => panic!("{e}"),
-            };
+        let mut unet = match TractUnet::load_with(
+            repo().join("models/trained/system2_teacher64.onnx"),
+            shape,
+            &RunnerOptions { threads },
+        ) {
+            Ok(u) => u,
+            Err(e) => panic!("{e}"),
+        };
         g.bench_function(BenchmarkId::new("tract_f32_threads", threads), |b| {
             b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out))
         });
@@ -52,7 +55,7 @@ fn system2_forecast_64(c: &mut Criterion) {
     let mut g = c.benchmark_group("system2_forecast_64");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     for steps in [1usize, 4, 25] {
-        let unet = match TractUnet::load(repo().join("models/probe/unet64.onnx"), shape) {
+        let unet = match TractUnet::load(repo().join("models/trained/system2_teacher64.onnx"), shape) {
             Ok(u) => u,
             Err(e) => panic!("{e}"),
         };
@@ -74,7 +77,7 @@ fn system2_forecast_64(c: &mut Criterion) {
 
 fn vit_t_action_64(c: &mut Criterion) {
     let shape = PROFILE_64;
-    let mut vit = match TractVit::load(repo().join("models/probe/vit64.onnx"), shape) {
+    let mut vit = match TractVit::load(repo().join("models/trained/system1_vit64.onnx"), shape) {
         Ok(v) => v,
         Err(e) => panic!("{e}"),
     };

@@ -86,7 +86,7 @@ fn measure<R>(label: &str, calls: u64, mut f: impl FnMut() -> R) -> (u64, u64) {
 #[test]
 fn tract_allocations_per_call_are_measured() {
     let shape = PROFILE_64;
-    let mut unet = TractUnet::load(repo().join("models/probe/unet64.onnx"), shape).unwrap();
+    let mut unet = TractUnet::load(repo().join("models/trained/system2_teacher64.onnx"), shape).unwrap();
     let input = vec![f16::from_f32(0.1); config::unet_input_len(shape)];
     let text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let mut out = vec![f16::ZERO; config::flow_len(shape)];
@@ -94,7 +94,7 @@ fn tract_allocations_per_call_are_measured() {
     // ARCHITECTURE.md reports 1,382 / 60.3 MB; a regression past ~1.5× of that fails here.
     assert!(n <= 2_100 && bytes <= 90_000_000, "U-Net call now makes {n} allocations, {bytes} bytes");
 
-    let mut vit = TractVit::load(repo().join("models/probe/vit64.onnx"), shape).unwrap();
+    let mut vit = TractVit::load(repo().join("models/trained/system1_vit64.onnx"), shape).unwrap();
     let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
     let mut a = [0.0f32; ACTION_DIM];
     let (n, bytes) = measure("ViT-T 64 (tract)", 5, || vit.act(&obs, &mut a).unwrap());

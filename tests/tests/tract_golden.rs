@@ -1,5 +1,5 @@
-//! tract runs the probe models (UNTRAINED, random weights) like onnxruntime does
-//! (models/export_probe.py wrote the golden I/O), and refuses bad files and inputs by name.
+//! tract runs the trained models in models/trained/ like onnxruntime does (models/export_trained.py
+//! wrote the golden I/O), and refuses bad files and inputs by name.
 //!
 //! Tolerances: U-Net 5e-3 absolute, ViT-T 1e-3. Inputs go through the core's f16 buffers, so
 //! tract sees f16-rounded inputs while onnxruntime saw f32, and the U-Net output is compared
@@ -16,25 +16,25 @@ use ltm_core::{ModelError, config};
 use ltm_host::npy;
 use ltm_tests::{max_abs_diff, repo, synthetic_frame, to_f16};
 
-fn probe(name: &str) -> std::path::PathBuf {
-    repo().join("models/probe").join(name)
+fn trained(name: &str) -> std::path::PathBuf {
+    repo().join("models/trained").join(name)
 }
 
 fn arr(name: &str) -> Vec<f32> {
-    npy::read::<f32>(probe(name)).unwrap().data
+    npy::read::<f32>(trained(name)).unwrap().data
 }
 
 #[test]
 fn unet_matches_onnxruntime() {
-    let mut unet = TractUnet::load(probe("unet64.onnx"), PROFILE_64).unwrap();
-    let sample = arr("unet64_golden_sample.npy");
-    let t = arr("unet64_golden_timestep.npy");
-    let text = arr("unet64_golden_text.npy");
-    let want = arr("unet64_golden_out.npy");
+    let mut unet = TractUnet::load(trained("system2_teacher64.onnx"), PROFILE_64).unwrap();
+    let sample = arr("system2_teacher64_golden_sample.npy");
+    let t = arr("system2_teacher64_golden_timestep.npy");
+    let text = arr("system2_teacher64_golden_text.npy");
+    let want = arr("system2_teacher64_golden_out.npy");
     let mut out = vec![f16::ZERO; want.len()];
     unet.denoise(&to_f16(&sample), t[0] as u32, &to_f16(&text), &mut out).unwrap();
     let err = max_abs_diff(out.iter().map(|v| v.to_f32()), want.iter().copied());
-    println!("unet64 tract vs onnxruntime: max abs err {err:.2e}");
+    println!("teacher tract vs onnxruntime: max abs err {err:.2e}");
     // f16 input rounding (≤ 5e-4 relative) propagates; f16 output rounding adds ≤ 1e-3 at |y|≈2.
     assert!(err <= 5e-3, "max abs err {err}");
     // a second call with the same inputs gives the same bits (state reuse is clean)
@@ -45,19 +45,19 @@ fn unet_matches_onnxruntime() {
 
 #[test]
 fn vit_matches_onnxruntime() {
-    let mut vit = TractVit::load(probe("vit64.onnx"), PROFILE_64).unwrap();
-    let obs = arr("vit64_golden_obs.npy");
-    let want = arr("vit64_golden_out.npy");
+    let mut vit = TractVit::load(trained("system1_vit64.onnx"), PROFILE_64).unwrap();
+    let obs = arr("system1_vit64_golden_obs.npy");
+    let want = arr("system1_vit64_golden_out.npy");
     let mut a = [0.0f32; ACTION_DIM];
     vit.act(&to_f16(&obs), &mut a).unwrap();
     let err = max_abs_diff(a.iter().copied(), want.iter().copied());
-    println!("vit64 tract vs onnxruntime: max abs err {err:.2e}");
+    println!("vit tract vs onnxruntime: max abs err {err:.2e}");
     assert!(err <= 1e-3, "max abs err {err}");
 }
 
 #[test]
 fn bad_model_files_are_named_errors() {
-    let missing = TractUnet::load(probe("does_not_exist.onnx"), PROFILE_64).unwrap_err();
+    let missing = TractUnet::load(trained("does_not_exist.onnx"), PROFILE_64).unwrap_err();
     assert!(missing.to_string().contains("does_not_exist.onnx"), "{missing}");
 
     let dir = std::env::temp_dir().join(format!("ltm-bad-model-{}", std::process::id()));
@@ -68,18 +68,18 @@ fn bad_model_files_are_named_errors() {
     assert!(e.to_string().contains("garbage.onnx"), "{e}");
 
     // The ViT file is a valid ONNX model that does not fit the U-Net contract.
-    let e = TractUnet::load(probe("vit64.onnx"), PROFILE_64).unwrap_err().to_string();
+    let e = TractUnet::load(trained("system1_vit64.onnx"), PROFILE_64).unwrap_err().to_string();
     assert!(e.contains("inputs") && e.contains("sample"), "{e}");
-    let e = TractVit::load(probe("unet64.onnx"), PROFILE_64).unwrap_err().to_string();
+    let e = TractVit::load(trained("system2_teacher64.onnx"), PROFILE_64).unwrap_err().to_string();
     assert!(e.contains("inputs"), "{e}");
     // The 64-px ViT pinned to 128 px: its position embedding holds 8×8 + 1 tokens.
-    assert!(TractVit::load(probe("vit64.onnx"), config::PROFILE_128).is_err());
+    assert!(TractVit::load(trained("system1_vit64.onnx"), config::PROFILE_128).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn wrong_shapes_and_nan_inputs_are_named_errors() {
-    let mut unet = TractUnet::load(probe("unet64.onnx"), PROFILE_64).unwrap();
+    let mut unet = TractUnet::load(trained("system2_teacher64.onnx"), PROFILE_64).unwrap();
     let mut out = vec![f16::ZERO; config::flow_len(PROFILE_64)];
     let text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let short = vec![f16::ZERO; 10];
@@ -119,7 +119,7 @@ fn wrong_shapes_and_nan_inputs_are_named_errors() {
 
 #[test]
 fn same_seed_gives_bit_identical_forecast_through_tract() {
-    let unet = TractUnet::load(probe("unet64.onnx"), PROFILE_64).unwrap();
+    let unet = TractUnet::load(trained("system2_teacher64.onnx"), PROFILE_64).unwrap();
     let (n_in, n_out) = System2Buffers::lens(PROFILE_64);
     let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
     let mut s2 = System2::new(
@@ -155,16 +155,18 @@ fn nan_from_the_model_is_caught() {
 
 #[test]
 fn two_threads_give_the_same_bits_as_one() {
-    let sample = to_f16(&arr("unet64_golden_sample.npy"));
-    let text = to_f16(&arr("unet64_golden_text.npy"));
+    let sample = to_f16(&arr("system2_teacher64_golden_sample.npy"));
+    let text = to_f16(&arr("system2_teacher64_golden_text.npy"));
     let mut outs = Vec::new();
     for threads in [1, 2] {
-        let mut unet = TractUnet::load_with(probe("unet64.onnx"), PROFILE_64, &RunnerOptions { threads }).unwrap();
+        let mut unet =
+            TractUnet::load_with(trained("system2_teacher64.onnx"), PROFILE_64, &RunnerOptions { threads }).unwrap();
         let mut out = vec![f16::ZERO; config::flow_len(PROFILE_64)];
         unet.denoise(&sample, 500, &text, &mut out).unwrap();
         outs.push(out);
     }
     assert_eq!(outs[0], outs[1]);
-    let e = TractUnet::load_with(probe("unet64.onnx"), PROFILE_64, &RunnerOptions { threads: 0 }).unwrap_err();
+    let e =
+        TractUnet::load_with(trained("system2_teacher64.onnx"), PROFILE_64, &RunnerOptions { threads: 0 }).unwrap_err();
     assert!(e.to_string().contains("threads"), "{e}");
 }

@@ -16,7 +16,7 @@ use crate::{npy, viz};
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// U-Net ONNX file following the model I/O contract.
-    #[arg(long, default_value = "models/probe/unet64.onnx")]
+    #[arg(long, default_value = "models/trained/system2_teacher64.onnx")]
     pub unet: PathBuf,
     /// Image side the U-Net was exported for (64 or 128).
     #[arg(long, default_value_t = 64)]
@@ -131,8 +131,5 @@ pub fn run(a: Args) -> Result<()> {
     println!("forecast   {fc_ms:.1} ms for {} DDIM steps ({:.1} ms/step)", a.steps, fc_ms / a.steps as f64);
     println!("motion     mean |flow| {mean_mag:.2} px");
     println!("wrote      {}", a.out.display());
-    if a.unet.starts_with("models/probe") {
-        println!("note       models/probe holds UNTRAINED random-weight probes: the motion is meaningless");
-    }
     Ok(())
 }
