@@ -1,0 +1,240 @@
+//! System 2 outside the control task: in-process through tract on the `edge` profile (a
+//! lower-priority inference task whose answer arrives when virtual time has advanced by
+//! its measured, CPU-scaled duration), a simulated co-processor on `mcu` (answers after a
+//! fixed virtual latency). Runs under the `Inference` allocation tag.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use half::f16;
+use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
+use ltm_core::ddim::{DdimConfig, Prediction};
+use ltm_core::model::Denoiser;
+use ltm_core::motion;
+use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::tract_rt::TractUnet;
+use ltm_firmware_sim::bus::crc_f16;
+use ltm_firmware_sim::clock::VirtualClock;
+use ltm_firmware_sim::fault::{FaultKind, Injector};
+use ltm_firmware_sim::firmware::Firmware;
+use ltm_firmware_sim::memory::{FLOW, SHAPE};
+use ltm_firmware_sim::monitor::Task;
+
+use crate::world::{HAND_RGB, PUCK_RGB};
+
+/// Ticks a silent co-processor stays silent.
+pub const SILENT_BURST: u64 = 150;
+
+/// Stand-in for the U-Net: ε = 0.3·x + 0.05·cos(0.01·t + 0.1·j) on the flow channels.
+#[derive(Debug)]
+pub struct ClosedForm;
+
+impl Denoiser for ClosedForm {
+    fn shape(&self) -> ImageShape {
+        SHAPE
+    }
+    fn denoise(&mut self, input: &[f16], t: u32, _text: &[f16], out: &mut [f16]) -> Result<(), ltm_core::ModelError> {
+        for (j, (o, x)) in out.iter_mut().zip(input).enumerate() {
+            *o = f16::from_f32(0.3 * x.to_f32() + 0.05 * (0.01 * t as f32 + 0.1 * j as f32).cos());
+        }
+        Ok(())
+    }
+}
+
+/// A forecaster for the synthetic scene only: the hand's pixels move up to 8 px towards the
+/// puck's centroid, everything else stands still. Deterministic, cheap.
+#[derive(Debug)]
+pub struct Scripted;
+
+impl Scripted {
+    fn forecast(frame: &[u8], out: &mut [f16]) {
+        let (w, h) = (SHAPE.width, SHAPE.height);
+        let n = w * h;
+        let centroid = |rgb: [u8; 3]| {
+            let (mut su, mut sv, mut k) = (0.0f32, 0.0f32, 0u32);
+            for p in 0..n {
+                if frame[3 * p..3 * p + 3] == rgb {
+                    su += (p % w) as f32;
+                    sv += (p / w) as f32;
+                    k += 1;
+                }
+            }
+            (k > 0).then(|| (su / k as f32, sv / k as f32))
+        };
+        motion::fill_zero_motion(out);
+        let (Some(g), Some(o)) = (centroid(HAND_RGB), centroid(PUCK_RGB)) else { return };
+        let (dx, dy) = (o.0 - g.0, o.1 - g.1);
+        let len = dx.hypot(dy);
+        if len < 0.5 {
+            return;
+        }
+        let s = len.min(8.0) / len;
+        let (du, dv) = (motion::encode(dx * s, w), motion::encode(dy * s, h));
+        for p in 0..n {
+            if frame[3 * p..3 * p + 3] == HAND_RGB {
+                out[p] = f16::from_f32(du);
+                out[n + p] = f16::from_f32(dv);
+            }
+        }
+    }
+}
+
+/// Which System 2 answers.
+pub enum Model {
+    /// The trained U-Net through tract.
+    Tract(Box<System2<'static, TractUnet>>),
+    /// The closed-form stand-in through the core's sampler.
+    ClosedForm(Box<System2<'static, ClosedForm>>),
+    /// The synthetic scene's scripted forecaster.
+    Scripted,
+}
+
+impl Model {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Model::Tract(_) => "tract U-Net",
+            Model::ClosedForm(_) => "closed-form denoiser",
+            Model::Scripted => "scripted",
+        }
+    }
+}
+
+/// Reads `manifest.json`: the 64-px System-2 student if listed, else the teacher with
+/// `steps` DDIM steps. Returns (file path, steps, prediction, description).
+pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::PathBuf, usize, Prediction, String)> {
+    let path = dir.join("manifest.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let models = v["models"].as_array().context("manifest has no `models` list")?;
+    let find = |variant: &str| {
+        models.iter().find(|m| {
+            m["role"] == "system2" && m["variant"] == variant && m["size"].as_u64() == Some(SHAPE.width as u64)
+        })
+    };
+    let (m, steps) = match (find("student"), find("teacher")) {
+        (Some(m), _) => (m, m["steps"].as_u64().map_or(steps, |s| s as usize)),
+        (None, Some(m)) => (m, steps),
+        (None, None) => bail!("{} lists no 64-px system2 student or teacher", path.display()),
+    };
+    let file = m["file"].as_str().context("model entry without `file`")?;
+    let pred = match m["prediction"].as_str() {
+        Some("v_prediction") => Prediction::VPrediction,
+        _ => Prediction::Epsilon,
+    };
+    let desc = format!("{} ({} DDIM steps)", file, steps);
+    Ok((dir.join(file), steps, pred, desc))
+}
+
+pub fn tract_system2(
+    path: &std::path::Path,
+    steps: usize,
+    prediction: Prediction,
+    bufs: System2Buffers<'static>,
+) -> Result<Model> {
+    let net = TractUnet::load(path, SHAPE)?;
+    let cfg = DdimConfig { steps, prediction, ..Default::default() };
+    Ok(Model::Tract(Box::new(System2::new(net, cfg, bufs)?)))
+}
+
+pub fn closed_form(steps: usize, bufs: System2Buffers<'static>) -> Result<Model> {
+    let cfg = DdimConfig { steps, ..Default::default() };
+    Ok(Model::ClosedForm(Box::new(System2::new(ClosedForm, cfg, bufs)?)))
+}
+
+/// When System 2's answer arrives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Latency {
+    /// Measured host time × CPU factor (edge: in-process inference task).
+    Measured,
+    /// Fixed virtual ticks (mcu: co-processor behind a link).
+    Fixed(u64),
+}
+
+/// The inference task / co-processor.
+pub struct Coproc {
+    pub model: Model,
+    pub latency: Latency,
+    text: Vec<f16>,
+    out: &'static mut [f16],
+    pending: Option<(u32, u64)>,
+    silent_until: u64,
+    /// Answers sent, answers swallowed while silent, forecast errors.
+    pub answered: u32,
+    pub swallowed: u32,
+    pub errors: u32,
+}
+
+impl Coproc {
+    pub fn new(model: Model, latency: Latency, text: &[f16], out: &'static mut [f16]) -> Result<Self> {
+        if text.len() != TEXT_EMBED_DIM || out.len() != FLOW {
+            bail!("co-processor buffers have the wrong size");
+        }
+        Ok(Coproc {
+            model,
+            latency,
+            text: text.to_vec(),
+            out,
+            pending: None,
+            silent_until: 0,
+            answered: 0,
+            swallowed: 0,
+            errors: 0,
+        })
+    }
+
+    /// One tick: deliver a due answer, take a new request.
+    pub fn service(&mut self, clock: &VirtualClock, fw: &mut Firmware<'_>, inj: &mut Injector) {
+        let now = clock.tick();
+        if inj.fires(FaultKind::CoprocSilent) {
+            self.silent_until = now + SILENT_BURST;
+        }
+        let silent = now < self.silent_until;
+        if let Some((seq, ready)) = self.pending
+            && now >= ready
+        {
+            self.pending = None;
+            if silent {
+                self.swallowed += 1;
+            } else {
+                if inj.fires(FaultKind::NanModel) {
+                    self.out[FLOW / 3] = f16::NAN;
+                }
+                let crc = crc_f16(self.out);
+                fw.link_mut().respond(seq, self.out, crc);
+                self.answered += 1;
+            }
+        }
+        if self.pending.is_some() {
+            return;
+        }
+        let Some(req) = fw.link_mut().take_request() else { return };
+        if silent {
+            self.swallowed += 1;
+            return;
+        }
+        let seq = req.seq;
+        let t0 = Instant::now();
+        let r = match &mut self.model {
+            Model::Tract(s) => s.forecast(req.frame, req.prev, &self.text, req.seed, self.out),
+            Model::ClosedForm(s) => s.forecast(req.frame, req.prev, &self.text, req.seed, self.out),
+            Model::Scripted => {
+                Scripted::forecast(req.frame, self.out);
+                Ok(())
+            }
+        };
+        let ns = t0.elapsed().as_nanos() as u64;
+        if r.is_err() {
+            // the answer says so: a non-finite field the firmware rejects
+            self.errors += 1;
+            self.out.iter_mut().for_each(|v| *v = f16::NAN);
+        }
+        let ticks = match self.latency {
+            Latency::Measured => clock.ticks_for_ns(fw.monitor.record(Task::System2, ns)),
+            Latency::Fixed(t) => {
+                fw.monitor.record(Task::System2, t * u64::from(clock.period_us()) * 1000);
+                t
+            }
+        };
+        self.pending = Some((seq, now + ticks.max(1)));
+    }
+}
