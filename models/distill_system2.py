@@ -14,8 +14,6 @@ Resumable (--resume runs/student/ckpt.pt); checkpoints every --ckpt-every iterat
 student's 4-step and the teacher's 25-step pixel-motion end-point error (px) on held-out seeds.
 """
 import argparse
-import json
-import math
 import pathlib
 import time
 
@@ -26,6 +24,7 @@ from diffusers import DDIMScheduler
 import ltm_contract as C
 import ltm_data
 import ltm_nets as N
+import ltm_train as T
 
 ALPHAS = DDIMScheduler().alphas_cumprod.to(torch.float32)  # the core's schedule (diffusers' defaults)
 PX_PER_UNIT = C.MOTION_RANGE  # model-space flow · MOTION_RANGE · side = pixels
@@ -163,9 +162,8 @@ def main():
     student.train()
     t0 = time.time()
     for it in range(start, a.iters):
-        lr = a.lr * min(1.0, (it + 1) / 50) * 0.5 * (1 + math.cos(math.pi * it / a.iters))
-        for g in opt.param_groups:
-            g["lr"] = lr
+        lr = T.cosine_lr(a.lr, it, a.iters, warmup=50)
+        T.set_lr(opt, lr)
         rgb, prev, x0, text = data.batch(a.batch, rng, train=True)
         cond = torch.cat([rgb, prev], 1)
         n = torch.from_numpy(rng.integers(a.steps, size=a.batch))
@@ -197,10 +195,7 @@ def main():
             log.append({"iter": it + 1, "student_epe_px": e[0], "student_epe_moving_px": e[1]})
             ck = {"model": student.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log,
                   "args": vars(a), "prediction": "v_prediction", "steps": a.steps}
-            tmp = out / "ckpt.pt.partial"
-            torch.save(ck, tmp)
-            tmp.replace(out / "ckpt.pt")
-            (out / "log.json").write_text(json.dumps(log, indent=1))
+            T.save_checkpoint(out, ck, log)
             print(f"checkpoint at {it + 1}: student {a.steps}-step EPE {e[0]:.3f} px, moving {e[1]:.3f} px", flush=True)
 
 

@@ -7,7 +7,6 @@ run time), in model space. j runs over the frames recorded between two System-2 
 Run:  models/.venv/bin/python models/train_system1.py --data DATA_DIR --iters 3000
 """
 import argparse
-import json
 import pathlib
 import time
 
@@ -17,6 +16,7 @@ import torch
 import ltm_contract as C
 import ltm_data
 import ltm_nets as N
+import ltm_train as T
 
 
 class ActionPairs:
@@ -83,9 +83,8 @@ def main():
         start, log = ck.get("iter", 0), ck.get("log", [])
     t0 = time.time()
     for it in range(start, a.iters):
-        lr = a.lr * min(1.0, (it + 1) / 100) * 0.5 * (1 + np.cos(np.pi * it / a.iters))
-        for g in opt.param_groups:
-            g["lr"] = lr
+        lr = T.cosine_lr(a.lr, it, a.iters, warmup=100)
+        T.set_lr(opt, lr)
         obs, act = data.batch(a.batch, rng)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             pred = model(obs)
@@ -103,10 +102,7 @@ def main():
                 vl = float(torch.nn.functional.mse_loss(model(vo), va))
             model.train()
             log.append({"iter": it + 1, "val_mse": vl})
-            tmp = out / "ckpt.pt.partial"
-            torch.save({"model": model.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}, tmp)
-            tmp.replace(out / "ckpt.pt")
-            (out / "log.json").write_text(json.dumps(log, indent=1))
+            T.save_checkpoint(out, {"model": model.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}, log)
             print(f"checkpoint {it + 1}: val mse {vl:.4f}", flush=True)
 
 

@@ -14,8 +14,6 @@ y(i, i+k) from (x_i, y(i, i-k), sentence), with the DDPM epsilon objective
 Run:  models/.venv/bin/python models/train_system2.py --data DATA_DIR --iters 4000
 """
 import argparse
-import json
-import math
 import pathlib
 import time
 
@@ -25,6 +23,7 @@ import torch
 import ltm_contract as C
 import ltm_data
 import ltm_nets as N
+import ltm_train as T
 
 
 def ddpm_alphas():
@@ -71,9 +70,8 @@ def main():
     model.train()
     t0 = time.time()
     for it in range(start, a.iters):
-        lr = a.lr * min(1.0, (it + 1) / 200) * 0.5 * (1 + math.cos(math.pi * it / a.iters))
-        for g in opt.param_groups:
-            g["lr"] = lr
+        lr = T.cosine_lr(a.lr, it, a.iters, warmup=200)
+        T.set_lr(opt, lr)
         rgb, prev, target, text = data.batch(a.batch, rng, train=True)
         noise = torch.randn_like(target)
         t = torch.randint(0, C.TRAIN_TIMESTEPS, (target.shape[0],))
@@ -95,10 +93,7 @@ def main():
             val = data.val_loss(model, ac, rng)
             log.append({"iter": it + 1, "val_loss": val})
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}
-            tmp = out / "ckpt.pt.partial"
-            torch.save(ck, tmp)
-            tmp.replace(out / "ckpt.pt")
-            (out / "log.json").write_text(json.dumps(log, indent=1))
+            T.save_checkpoint(out, ck, log)
             print(f"checkpoint at {it + 1}: val loss {val:.4f}", flush=True)
 
 
