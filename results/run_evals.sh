@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# The closed-loop numbers in README.md: every table there comes from one line below.
+# Held-out seeds (training used seeds >= 5). Each line writes results/<name>.{json,md}.
+#   bash results/run_evals.sh [names...]      (default: all)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+H=target/release/host
+cargo build --release -p ltm-host
+ALL="--tasks all --cameras all"
+run() { local name=$1; shift; echo "== $name: $*"; $H eval "$@" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"; }
+declare -A E=(
+  [expert]="--policy expert $ALL --seeds 0..2"
+  [ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 0..2"
+  [ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 0..2"
+  [sys1-only]="--policy sys1-only $ALL --seeds 0..2"
+  [ltm-h_student]="--policy ltm-h --model student $ALL --seeds 0..2"
+  [ltm-s_student]="--policy ltm-s --model student $ALL --seeds 0..2"
+  [ltm-h_student_prev-zero]="--policy ltm-h --model student --prev-flow zero $ALL --seeds 0..1"
+  [ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 0..1"
+  [ltm-h_teacher25]="--policy ltm-h --model teacher --steps 25 --tasks button-top,drawer-close,pick-blue,door-close --cameras top --seeds 0..2"
+)
+names=("$@")
+[ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_teacher25)
+for n in "${names[@]}"; do
+  # shellcheck disable=SC2086
+  run "$n" ${E[$n]}
+done
