@@ -299,7 +299,8 @@ impl Report {
         s += if lat { " System 2 ms | System 1 ms |\n" } else { "\n" };
         s += &format!("|---|{}---|---|{}\n", "---|".repeat(self.cameras.len()), if lat { "---|---|" } else { "" });
         let pct = |c: &Cell| format!("{:.0}% ({}/{})", 100.0 * c.success_rate, c.successes, c.episodes);
-        let ms = |v: Option<f64>| v.map_or("–".to_owned(), |m| if m < 1.0 { format!("{m:.3}") } else { format!("{m:.1}") });
+        let ms =
+            |v: Option<f64>| v.map_or("–".to_owned(), |m| if m < 1.0 { format!("{m:.3}") } else { format!("{m:.1}") });
         let tail =
             |c: &Cell| if lat { format!(" {} | {} |", ms(c.system2_ms), ms(c.system1_ms)) } else { String::new() };
         for t in &self.per_task {
