@@ -24,3 +24,53 @@ def save_checkpoint(out, ck, log):
     torch.save(ck, tmp)
     tmp.replace(out / "ckpt.pt")
     (out / "log.json").write_text(json.dumps(log, indent=1))
+
+
+class Dist:
+    """Data-parallel training through PyTorch's own launcher: under `torchrun` (WORLD_SIZE set)
+    each process joins the group (gloo on CPU, nccl on GPUs), wraps the model in
+    DistributedDataParallel and draws its own batches (seed + rank); only rank 0 validates and
+    writes checkpoints. Without torchrun everything is a no-op: single-process CPU is the default.
+
+        torchrun --nproc_per_node 4 models/train_system2.py --data ... --iters 3000
+    """
+
+    def __init__(self):
+        import os
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.local = int(os.environ.get("LOCAL_RANK", "0"))
+        self.device = torch.device("cpu")
+        if self.world > 1:
+            import torch.distributed as dist
+            backend = "nccl" if torch.cuda.is_available() else "gloo"
+            dist.init_process_group(backend)
+            if torch.cuda.is_available():
+                self.device = torch.device("cuda", self.local)
+                torch.cuda.set_device(self.device)
+
+    @property
+    def main(self):
+        return self.rank == 0
+
+    def wrap(self, model):
+        """The model to train (DDP-wrapped when distributed) and the plain module to save."""
+        model = model.to(self.device)
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            return DDP(model, device_ids=ids), model
+        return model, model
+
+    def seed(self, seed):
+        return seed + 1000 * self.rank
+
+    def barrier(self):
+        if self.world > 1:
+            import torch.distributed as dist
+            dist.barrier()
+
+    def close(self):
+        if self.world > 1:
+            import torch.distributed as dist
+            dist.destroy_process_group()

@@ -5,6 +5,7 @@ The motion input is the simulator's exact y(i, i+k) during training (System 2's 
 run time), in model space. j runs over the frames recorded between two System-2 calls.
 
 Run:  models/.venv/bin/python models/train_system1.py --data DATA_DIR --iters 3000
+      (data-parallel: models/.venv/bin/torchrun --nproc_per_node N models/train_system1.py ...)
 """
 import argparse
 import pathlib
@@ -68,26 +69,30 @@ def main():
     ap.add_argument("--resume", default=None)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
+    dist = T.Dist()
     torch.manual_seed(0)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(dist.seed(0))
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     data = ActionPairs(a.data)
     print(f"{len(data.train)} train / {len(data.val)} val episodes, {len(data.idx['train'])} pairs", flush=True)
     model = N.VitT(data.train[0].rgb.shape[1])
-    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.05)
     start, log = 0, []
     if a.resume:
         ck = torch.load(a.resume, map_location="cpu")
         model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
         start, log = ck.get("iter", 0), ck.get("log", [])
+    train_model, model = dist.wrap(model)
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.05)
+    dev = dist.device
     t0 = time.time()
     for it in range(start, a.iters):
         lr = T.cosine_lr(a.lr, it, a.iters, warmup=100)
         T.set_lr(opt, lr)
         obs, act = data.batch(a.batch, rng)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            pred = model(obs)
+        obs, act = obs.to(dev), act.to(dev)
+        with torch.autocast(dev.type, dtype=torch.bfloat16):
+            pred = train_model(obs)
         loss = torch.nn.functional.mse_loss(pred.float(), act)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -95,15 +100,16 @@ def main():
         if it % 25 == 0:
             print(f"it {it} loss {loss.item():.4f} {(time.time() - t0) / max(1, it - start + 1):.2f}s/it", flush=True)
             log.append({"iter": it, "loss": float(loss.item())})
-        if (it + 1) % a.ckpt_every == 0 or it + 1 == a.iters:
+        if ((it + 1) % a.ckpt_every == 0 or it + 1 == a.iters) and dist.main:
             model.eval()
             with torch.no_grad():
                 vo, va = data.batch(256, np.random.default_rng(1), split="val") if data.val else data.batch(256, rng)
-                vl = float(torch.nn.functional.mse_loss(model(vo), va))
+                vl = float(torch.nn.functional.mse_loss(model(vo.to(dev)).float().cpu(), va))
             model.train()
             log.append({"iter": it + 1, "val_mse": vl})
             T.save_checkpoint(out, {"model": model.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}, log)
             print(f"checkpoint {it + 1}: val mse {vl:.4f}", flush=True)
+    dist.close()
 
 
 if __name__ == "__main__":

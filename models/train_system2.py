@@ -12,6 +12,7 @@ y(i, i+k) from (x_i, y(i, i-k), sentence), with the DDPM epsilon objective
 - bf16 autocast on CPU, Adam, checkpoints every --ckpt-every iterations (resumable).
 
 Run:  models/.venv/bin/python models/train_system2.py --data DATA_DIR --iters 4000
+      (data-parallel: models/.venv/bin/torchrun --nproc_per_node N models/train_system2.py ...)
 """
 import argparse
 import pathlib
@@ -46,8 +47,9 @@ def main():
     ap.add_argument("--hold-out", type=int, default=5, help="episodes per (task) held out for validation")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
+    dist = T.Dist()
     torch.manual_seed(a.seed)
-    rng = np.random.default_rng(a.seed)
+    rng = np.random.default_rng(dist.seed(a.seed))
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -55,12 +57,15 @@ def main():
     print(f"data: {data.describe()}", flush=True)
 
     model = N.make_unet(data.size)
-    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=1e-4)
     start = 0
     log = []
-    if a.resume:
-        ck = torch.load(a.resume, map_location="cpu")
+    ck = torch.load(a.resume, map_location="cpu") if a.resume else None
+    if ck:
         model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+    train_model, model = dist.wrap(model)
+    dev = dist.device
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=1e-4)
+    if ck:
         if "opt" in ck:
             opt.load_state_dict(ck["opt"])
         start = ck.get("iter", 0)
@@ -72,14 +77,14 @@ def main():
     for it in range(start, a.iters):
         lr = T.cosine_lr(a.lr, it, a.iters, warmup=200)
         T.set_lr(opt, lr)
-        rgb, prev, target, text = data.batch(a.batch, rng, train=True)
+        rgb, prev, target, text = (v.to(dev) for v in data.batch(a.batch, rng, train=True))
         noise = torch.randn_like(target)
-        t = torch.randint(0, C.TRAIN_TIMESTEPS, (target.shape[0],))
-        at = ac[t].view(-1, 1, 1, 1)
+        t = torch.randint(0, C.TRAIN_TIMESTEPS, (target.shape[0],), device=dev)
+        at = ac.to(dev)[t].view(-1, 1, 1, 1)
         noisy = at.sqrt() * target + (1 - at).sqrt() * noise
         x = torch.cat([noisy, rgb, prev], dim=1)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=not a.fp32):
-            pred = model(x, t, encoder_hidden_states=text, return_dict=False)[0]
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=not a.fp32):
+            pred = train_model(x, t, encoder_hidden_states=text, return_dict=False)[0]
         loss = torch.nn.functional.mse_loss(pred.float(), noise)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -89,12 +94,14 @@ def main():
             el = time.time() - t0
             print(f"it {it} loss {loss.item():.4f} lr {lr:.2e} {el / max(1, it - start + 1):.2f}s/it", flush=True)
             log.append({"iter": it, "loss": float(loss.item()), "elapsed_s": el})
-        if (it + 1) % a.ckpt_every == 0 or it + 1 == a.iters:
-            val = data.val_loss(model, ac, rng)
+        if ((it + 1) % a.ckpt_every == 0 or it + 1 == a.iters) and dist.main:
+            val = data.val_loss(model.cpu(), ac, rng)
+            model.to(dev)
             log.append({"iter": it + 1, "val_loss": val})
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}
             T.save_checkpoint(out, ck, log)
             print(f"checkpoint at {it + 1}: val loss {val:.4f}", flush=True)
+    dist.close()
 
 
 if __name__ == "__main__":

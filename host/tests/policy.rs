@@ -74,3 +74,24 @@ fn a_tampered_model_file_is_refused() {
     assert!(format!("{e:#}").contains("does not match the manifest"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_manifest_that_disagrees_with_the_core_contract_is_refused() {
+    let dir = std::env::temp_dir().join(format!("ltm-manifest-contract-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = default_models_dir();
+    let text = std::fs::read_to_string(src.join("manifest.json")).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for e in m["models"].as_array_mut().unwrap() {
+        std::fs::copy(src.join(e["file"].as_str().unwrap()), dir.join(e["file"].as_str().unwrap())).unwrap();
+        if e["role"] == "system2" {
+            e["contract"]["in_channels"] = serde_json::json!(6);
+        }
+    }
+    std::fs::write(dir.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
+    let mut a = args(2, PrevFlow::Zero);
+    a.models = dir.clone();
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("the core expects"), "{e:#}");
+    std::fs::remove_dir_all(&dir).ok();
+}
