@@ -14,6 +14,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use half::f16;
+use ltm_core::Error;
 use ltm_core::config::{self, ImageShape, TEXT_EMBED_DIM};
 use ltm_core::control::{
     Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, Forecaster, Observation, PrevMotion, Safety,
@@ -24,7 +25,6 @@ use ltm_core::flow::{self, DenseFlow, FlowConfig};
 use ltm_core::system1::LearnedSystem1;
 use ltm_core::system2::{System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
-use ltm_core::{Error, motion};
 use ltm_sim::gtflow::{Pose, pixel_motion};
 use ltm_sim::render::{camera_id, camera_of};
 use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task, arm};
@@ -100,33 +100,34 @@ pub fn default_models_dir() -> PathBuf {
 
 type Sys2 = System2<'static, TractUnet>;
 
-/// System 2 behind the controller, timed.
+/// What runs as System 2.
 #[derive(Debug)]
-pub enum AnyForecaster {
+pub enum Sys2Kind {
     /// The U-Net through tract.
-    Unet(Box<Sys2>, Vec<f64>),
+    Unet(Box<Sys2>),
     /// Zero motion (`sys1-only`).
-    Zero(ZeroForecast, Vec<f64>),
+    Zero(ZeroForecast),
     /// `--model oracle`: the simulator's exact motion of what the scripted expert would do
     /// over the next k steps, written in by the policy before each forecast step (an upper
     /// bound for System 1, not a deployable System 2).
-    Oracle(ImageShape, Vec<f16>, Vec<f64>),
+    Oracle(ImageShape, Vec<f16>),
 }
 
-impl AnyForecaster {
-    fn times(&mut self) -> &mut Vec<f64> {
-        match self {
-            AnyForecaster::Unet(_, t) | AnyForecaster::Zero(_, t) | AnyForecaster::Oracle(_, _, t) => t,
-        }
-    }
+/// System 2 behind the controller; U-Net calls are timed.
+#[derive(Debug)]
+pub struct AnyForecaster {
+    /// The forecaster.
+    pub kind: Sys2Kind,
+    /// Duration of the last U-Net forecast (ms), until the policy takes it.
+    last_ms: Option<f64>,
 }
 
 impl Forecaster for AnyForecaster {
     fn shape(&self) -> ImageShape {
-        match self {
-            AnyForecaster::Unet(s, _) => s.shape(),
-            AnyForecaster::Zero(z, _) => z.0,
-            AnyForecaster::Oracle(s, _, _) => *s,
+        match &self.kind {
+            Sys2Kind::Unet(s) => s.shape(),
+            Sys2Kind::Zero(z) => z.0,
+            Sys2Kind::Oracle(s, _) => *s,
         }
     }
     fn forecast(
@@ -137,11 +138,15 @@ impl Forecaster for AnyForecaster {
         seed: u64,
         out: &mut [f16],
     ) -> Result<(), Error> {
-        let t0 = Instant::now();
-        let r = match self {
-            AnyForecaster::Unet(s, _) => s.forecast(frame, prev, text, seed, out),
-            AnyForecaster::Zero(z, _) => z.forecast(frame, prev, text, seed, out),
-            AnyForecaster::Oracle(_, f, _) => {
+        match &mut self.kind {
+            Sys2Kind::Unet(s) => {
+                let t0 = Instant::now();
+                let r = s.forecast(frame, prev, text, seed, out);
+                self.last_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+                r
+            }
+            Sys2Kind::Zero(z) => z.forecast(frame, prev, text, seed, out),
+            Sys2Kind::Oracle(_, f) => {
                 if f.len() == out.len() {
                     out.copy_from_slice(f);
                     Ok(())
@@ -149,12 +154,7 @@ impl Forecaster for AnyForecaster {
                     Err(Error::Config("oracle forecast was not provided"))
                 }
             }
-        };
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        if matches!(self, AnyForecaster::Unet(..)) {
-            self.times().push(ms);
         }
-        r
     }
 }
 
@@ -165,7 +165,8 @@ pub struct AnyMapper {
     pub vit: Option<LearnedSystem1<'static, TractVit>>,
     /// The hand-crafted mapping (LTM-H), set per episode.
     pub hand: Option<ltm_core::ltm_h::LtmH>,
-    times: Vec<f64>,
+    /// Duration of the last `act` (ms), until the policy takes it.
+    last_ms: Option<f64>,
 }
 
 impl ActionMapper for AnyMapper {
@@ -188,7 +189,7 @@ impl ActionMapper for AnyMapper {
             (Some(v), None) => ActionMapper::act(v, forecast, start_rgb, current, j),
             (None, None) => Err(Error::Config("no System 1 configured")),
         };
-        self.times.push(t0.elapsed().as_secs_f64() * 1e3);
+        self.last_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
         r
     }
 }
@@ -301,11 +302,12 @@ impl Factory {
                 let (ni, no) = System2Buffers::lens(shape);
                 let bufs = System2Buffers { unet_in: leak(f16::ZERO, ni), unet_out: leak(f16::ZERO, no) };
                 let ddim = DdimConfig { steps: self.steps, prediction: u.prediction()?, ..Default::default() };
-                AnyForecaster::Unet(Box::new(System2::new(net, ddim, bufs)?), vec![])
+                Sys2Kind::Unet(Box::new(System2::new(net, ddim, bufs)?))
             }
-            None if self.oracle => AnyForecaster::Oracle(shape, vec![], vec![]),
-            None => AnyForecaster::Zero(ZeroForecast(shape), vec![]),
+            None if self.oracle => Sys2Kind::Oracle(shape, vec![]),
+            None => Sys2Kind::Zero(ZeroForecast(shape)),
         };
+        let sys2 = AnyForecaster { kind: sys2, last_ms: None };
         let vit = match &self.vit {
             Some(v) => {
                 let net = TractVit::load_with(&v.path, shape, &opts)
@@ -333,7 +335,7 @@ impl Factory {
             seed: 0,
             safety: safety(),
         };
-        let mapper = AnyMapper { vit, hand: None, times: vec![] };
+        let mapper = AnyMapper { vit, hand: None, last_ms: None };
         Ok(Box::leak(Box::new(Controller::new(cfg, sys2, mapper, flow, zero_text, bufs)?)))
     }
 
@@ -428,11 +430,10 @@ impl LtmPolicy<'_> {
             _ => None,
         };
         ctl.reset(self.seed.wrapping_mul(1000), text)?;
-        ctl.system2_mut().times().clear();
-        ctl.system1_mut().times.clear();
+        ctl.system2_mut().last_ms = None;
+        ctl.system1_mut().last_ms = None;
         self.cam = Some(cam);
         self.started = true;
-        let _ = self.task;
         Ok(())
     }
 }
@@ -463,8 +464,7 @@ impl Policy for LtmPolicy<'_> {
         // the simulator's exact y(i, i−k), only when it is asked for
         let gt_prev: Option<Vec<f16>> = match (&self.past, self.factory.args.prev_flow) {
             (Some((pf, pp)), PrevFlow::Gt) if ctl.forecast_due() => {
-                let m = pixel_motion(&cam, frame, &env.body_poses(), &cam, pf, pp)?;
-                Some(m.encoded().iter().map(|&v| f16::from_f32(v)).collect())
+                Some(encoded_f16(&pixel_motion(&cam, frame, &env.body_poses(), &cam, pf, pp)?))
             }
             _ => None,
         };
@@ -472,21 +472,15 @@ impl Policy for LtmPolicy<'_> {
             sh.act(env)?; // advances the expert's phase with the real episode
             if ctl.forecast_due() {
                 let flow = oracle_motion(self.task, self.seed, &self.taken, sh, self.factory.args.k, &cam, frame, env)?;
-                if let AnyForecaster::Oracle(_, f, _) = ctl.system2_mut() {
+                if let Sys2Kind::Oracle(_, f) = &mut ctl.system2_mut().kind {
                     *f = flow;
                 }
             }
         }
         let step = env.steps();
-        let n2 = ctl.system2_mut().times().len();
         let d = ctl.step(&obs, gt_prev.as_deref());
-        let s2_times = ctl.system2_mut().times();
-        if s2_times.len() > n2 {
-            self.stats.system2_ms.push(s2_times[n2..].iter().sum());
-        }
-        if let Some(&t) = ctl.system1().times.last() {
-            self.stats.system1_ms.push(t);
-        }
+        self.stats.system2_ms.extend(ctl.system2_mut().last_ms.take());
+        self.stats.system1_ms.extend(ctl.system1_mut().last_ms.take());
         if self.shadow.is_some() {
             self.taken.push(d.action);
         }
@@ -499,8 +493,8 @@ impl Policy for LtmPolicy<'_> {
             }
         }
         if let Some(f) = d.fault {
-            let detail = match ctl.system2() {
-                AnyForecaster::Unet(s, _) => s.denoiser().last_error().unwrap_or("").to_owned(),
+            let detail = match &ctl.system2().kind {
+                Sys2Kind::Unet(s) => s.denoiser().last_error().unwrap_or("").to_owned(),
                 _ => String::new(),
             };
             self.stats.faults.push((step, format!("{f} {detail}").trim().to_owned()));
@@ -542,21 +536,10 @@ fn oracle_motion(
         let a = ex.act(&copy)?;
         copy.step(a);
     }
-    let m = pixel_motion(cam, frame, &env.body_poses(), cam, frame, &copy.body_poses())?;
-    let mut enc = vec![f16::ZERO; 2 * m.dx.len()];
-    let (u, v) = enc.split_at_mut(m.dx.len());
-    for (o, d) in u.iter_mut().zip(&m.dx) {
-        *o = f16::from_f32(motion::encode(*d, cam.width));
-    }
-    for (o, d) in v.iter_mut().zip(&m.dy) {
-        *o = f16::from_f32(motion::encode(*d, cam.height));
-    }
-    Ok(enc)
+    Ok(encoded_f16(&pixel_motion(cam, frame, &env.body_poses(), cam, frame, &copy.body_poses())?))
 }
 
-/// Zero motion, encoded, for `shape` (what a forecast shows before the first call).
-pub fn zero_forecast(shape: ImageShape) -> Vec<f16> {
-    let mut v = vec![f16::ZERO; config::flow_len(shape)];
-    motion::fill_zero_motion(&mut v);
-    v
+/// A simulator motion field in the core's encoding, as the controller stores it.
+fn encoded_f16(m: &ltm_sim::gtflow::Motion) -> Vec<f16> {
+    m.encoded().into_iter().map(f16::from_f32).collect()
 }

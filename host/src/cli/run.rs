@@ -106,14 +106,13 @@ pub fn run(a: Args) -> Result<()> {
         bail!("only simulated runs exist so far: pass --sim");
     }
     let task = Task::from_name(&a.task)?;
-    camera_index(&a.camera)?;
+    let camera: &'static str = CAMERAS[camera_index(&a.camera)?];
     if a.size != 64 && a.size != 128 {
         bail!("--size must be 64 or 128, got {}", a.size);
     }
     let env = Env::new(task, a.seed)?;
     let mut renderer = Renderer::new(env.model(), a.size, a.size)?;
     drop(env);
-    let camera: &'static str = CAMERAS.iter().find(|c| **c == a.camera).context("camera")?;
     let view = View { renderer: &mut renderer, camera, record_every: Some(1) };
     let shape = ImageShape { height: a.size, width: a.size };
     // forecasts (control step, encoded field) and latencies, for LangToMo policies
