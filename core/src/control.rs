@@ -280,7 +280,6 @@ pub struct Controller<'a, F: Forecaster, M: ActionMapper> {
     /// The last step faulted: forecast again at the next one, whatever the cadence.
     retry: bool,
     last_grip: f32,
-    steps: u64,
 }
 
 impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
@@ -328,7 +327,6 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
             replan_now: false,
             retry: false,
             last_grip: -1.0,
-            steps: 0,
         })
     }
 
@@ -344,7 +342,6 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
         self.replan_now = false;
         self.retry = false;
         self.last_grip = -1.0;
-        self.steps = 0;
         Ok(())
     }
 
@@ -410,7 +407,6 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
     /// One control step. `provided_prev` is read only with [`PrevMotion::Provided`] at a
     /// forecast step after the first (encoded y(i, i−k) relative to `obs`).
     pub fn step(&mut self, obs: &Observation<'_>, provided_prev: Option<&[f16]>) -> Decision {
-        self.steps += 1;
         match self.try_step(obs, provided_prev) {
             Ok(d) => {
                 self.retry = false;

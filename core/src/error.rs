@@ -163,6 +163,6 @@ impl core::error::Error for ModelError {}
 impl core::error::Error for Error {}
 
 /// Returns `Ok` when `got == expected`, else the matching [`Error::Length`].
-pub(crate) fn check_len(slot: Slot, expected: usize, got: usize) -> Result<(), Error> {
+pub fn check_len(slot: Slot, expected: usize, got: usize) -> Result<(), Error> {
     if got == expected { Ok(()) } else { Err(Error::Length { slot, expected, got }) }
 }

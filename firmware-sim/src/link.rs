@@ -14,14 +14,10 @@ use core::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use half::f16;
 use ltm_core::config::{self, ImageShape};
 use ltm_core::control::Forecaster;
-use ltm_core::error::{Error, Slot, Stage};
+use ltm_core::error::{Error, Slot, Stage, check_len};
 use ltm_core::scalar::all_finite;
 
 use crate::bus::crc_f16;
-
-fn check_len(slot: Slot, expected: usize, got: usize) -> Result<(), Error> {
-    if expected == got { Ok(()) } else { Err(Error::Length { slot, expected, got }) }
-}
 
 /// Link timing, in ticks of the control loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
