@@ -19,7 +19,7 @@ import torch
 
 import ltm_contract as C
 import ltm_data
-from distill_system2 import a_of, epe, leading, x0_eps
+from distill_system2 import ddim_step, epe, leading
 
 TRAINED = pathlib.Path(__file__).parent / "trained"
 
@@ -42,9 +42,7 @@ def sample(sess, cond, text, steps, prediction, seed):
             feeds = {"sample": torch.cat([x, cond[b:b + 1]], 1).numpy(), "timestep": np.array([t], np.float32),
                      "text": text[b:b + 1].numpy()}
             out = torch.from_numpy(sess.run(None, feeds)[0])
-            x0, eps = x0_eps(out, x, a_of(t), prediction)
-            ap = a_of(tp)
-            x = ap.sqrt() * x0 + (1 - ap).sqrt() * eps
+            x = ddim_step(out, x, t, tp, prediction)
         outs.append(x)
     return torch.cat(outs)
 

@@ -35,7 +35,6 @@ def weight_axes(model):
 
 
 def compress(model, form):
-    inits = {i.name: i for i in model.graph.initializer}
     axes = weight_axes(model)
     keep, extra, nodes, done = [], [], [], 0
     for init in model.graph.initializer:
@@ -61,7 +60,6 @@ def compress(model, form):
                       numpy_helper.from_array(np.zeros_like(scale, dtype=np.int8), init.name + "_zp")]
             nodes.append(helper.make_node("DequantizeLinear", [init.name + "_q", init.name + "_scale", init.name + "_zp"],
                                           [init.name], axis=axis, name=init.name + "_dq"))
-    del inits
     g = model.graph
     del g.initializer[:]
     g.initializer.extend(keep + extra)
