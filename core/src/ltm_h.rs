@@ -6,14 +6,24 @@
 //! 1. **Gripper.** Pixels whose segment is one of `gripper_ids`, on a grid, are lifted to
 //!    world points with the depth; their targets are the pixels moved by the decoded flow. A
 //!    translation fit ([`rigid::fit`], [`Motion::Translation`]) is the hand's displacement
-//!    over the k steps; the subgoal is `start.ee + displacement`.
+//!    over the k steps; the subgoal is `start.ee + displacement`. When the fingers are told
+//!    apart (`finger_ids`) and enough of the rest is seen, they are left out of this fit
+//!    (they slide on the hand).
 //! 2. **Objects.** Every other segment id ≥ 0 that is not in `static_ids` is an object; each
 //!    is fitted with [`Motion::Rigid`] on its own. The object that moves most (largest
 //!    displacement of its lifted points) is *the* object.
-//! 3. **Grasp or push.** The gripper closes (`grip = +1`) when that object is predicted to
-//!    move more than `object_moving_m` and the end effector is within `grasp_radius_m` of its
-//!    nearest lifted point; otherwise it opens (`−1`). Right after a close, the hand waits
-//!    `grip_settle_steps` steps so the fingers shut before it moves.
+//! 3. **Grasp or push.** When the two fingers are told apart (`finger_ids`), the grip follows
+//!    the forecast itself: each finger's pixels are fitted with a slide along the line between
+//!    the fingers on top of the hand's translation (one pixel per finger is enough), and the
+//!    gripper closes (`grip = +1`) when the forecast gap between them shrinks by more than
+//!    `grip_change_m`, opens (`−1`) when it grows by that much, and keeps its last command
+//!    otherwise (a pushing expert holds its fingers shut as a paddle, a carrying one holds the
+//!    object). Without `finger_ids`, or while the fingers are hidden, AVDC's rule applies: the
+//!    gripper closes when the most-moving object is predicted to move more than
+//!    `object_moving_m` and the end effector is within `grasp_radius_m` of its nearest lifted
+//!    point; otherwise it opens (without `finger_ids`) or keeps its command (fingers hidden).
+//!    Right after a close, the hand waits `grip_settle_steps` steps so the fingers shut before
+//!    it moves.
 //! 4. **Hidden gripper** (fewer than `min_points` gripper pixels, or no consensus): the hand
 //!    follows the moving object, `subgoal = ee + displacement of the object point nearest the
 //!    hand` (a hand that cannot be seen while an object moves is most likely holding or
@@ -24,7 +34,9 @@
 //! remaining steps, `gain · (subgoal − ee) / (action_scale · max(1, horizon − j))`, scaled
 //! down as a whole (direction kept) when a component exceeds 1, and asks for a new forecast
 //! when the subgoal is reached ([`Replan::Converged`]) or the hand stopped short of it
-//! ([`Replan::Stalled`]).
+//! ([`Replan::Stalled`]). The measured hand is steered, not an estimate of the arm's position
+//! target: presses and pushes need that target to lead into what the hand touches (steering
+//! the estimated target onto the subgoal instead cut the oracle success rate from 96% to 36%).
 //!
 //! Storage is fixed: at most [`MAX_POINTS`] lifted pixels per part (the grid stride grows
 //! until they fit) and [`MAX_OBJECTS`] object ids (further ids, in raster order, are ignored).
@@ -84,6 +96,11 @@ pub struct LtmHConfig {
     pub gain: f32,
     /// Steps to hold still after the gripper was told to close.
     pub grip_settle_steps: usize,
+    /// Segment ids of the two fingers (each also in `gripper_ids`), when they are told
+    /// apart: the grip then follows the forecast change of the gap between them.
+    pub finger_ids: Option<[i32; 2]>,
+    /// The fingers close (open) when the forecast gap shrinks (grows) by more than this (m).
+    pub grip_change_m: f32,
 }
 
 impl LtmHConfig {
@@ -105,6 +122,8 @@ impl LtmHConfig {
             object_moving_m: 0.01,
             gain: 1.0,
             grip_settle_steps: 3,
+            finger_ids: None,
+            grip_change_m: 0.02,
         }
     }
 
@@ -124,13 +143,16 @@ impl LtmHConfig {
         if !(1..=MAX_STALL_STEPS).contains(&self.stall_steps) {
             return Err(Error::Config("ltm_h: stall_steps must be in 1..=MAX_STALL_STEPS"));
         }
-        let positive = [self.action_scale, self.converge_m, self.gain];
         let non_negative = [self.stall_m, self.grasp_radius_m, self.object_moving_m];
+        if self.finger_ids.is_some_and(|f| f[0] == f[1] || f.iter().any(|id| !self.gripper_ids.contains(id))) {
+            return Err(Error::Config("ltm_h: finger_ids must be two distinct gripper_ids"));
+        }
+        let positive = [self.action_scale, self.converge_m, self.gain, self.grip_change_m];
         if !positive.iter().all(|v| v.is_finite() && *v > 0.0)
             || !non_negative.iter().all(|v| v.is_finite() && *v >= 0.0)
         {
             return Err(Error::Config(
-                "ltm_h: action_scale, converge_m, gain must be > 0; stall_m, grasp_radius_m, object_moving_m ≥ 0",
+                "ltm_h: action_scale, converge_m, gain, grip_change_m must be > 0; stall_m, grasp_radius_m, object_moving_m ≥ 0",
             ));
         }
         self.ransac.validate()
@@ -182,6 +204,18 @@ pub struct Plan {
     pub object: Option<ObjectMotion>,
     /// Steps (from `j = 0`) the hand holds still for the gripper to close.
     pub settle_steps: usize,
+    /// The gap between the fingers now and at the end of the forecast (m), when both were
+    /// seen and fitted.
+    pub finger_gap: Option<FingerGap>,
+}
+
+/// The gap between the two fingers' lifted points (distance of their centroids).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerGap {
+    /// Now (m).
+    pub now: f32,
+    /// At the end of the forecast (m).
+    pub then: f32,
 }
 
 /// The LTM-H action mapping. Holds its point buffers; allocates nothing.
@@ -259,6 +293,55 @@ impl LtmH {
         }
     }
 
+    /// The centroid of the lifted pixels of segment `id`, and how many there are.
+    fn part_centroid(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], id: i32) -> (Vec3, usize) {
+        self.collect(flow, depth, seg, |s| s == id);
+        let n = self.points.len();
+        (self.points.iter().fold(Vec3::ZERO, |a, &x| a + x) / n.max(1) as f32, n)
+    }
+
+    /// How far segment `id` slides along `axis` on top of the hand's translation `t`: the
+    /// least-squares slide (Gauss–Newton, numeric Jacobian) of its lifted pixels towards
+    /// their forecast targets. One pixel is enough, so a finger a few pixels wide counts.
+    fn slide(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], id: i32, t: Vec3, axis: Vec3) -> Option<f32> {
+        const EPS_M: f32 = 1e-3;
+        self.collect(flow, depth, seg, |s| s == id);
+        let mut s = 0.0f32;
+        for _ in 0..3 {
+            let (mut num, mut den) = (0.0f32, 0.0f32);
+            for (&x, &target) in self.points.iter().zip(&self.targets) {
+                let at = x + t + axis * s;
+                let (Some((p0, _)), Some((p1, _))) =
+                    (self.cfg.camera.project(at), self.cfg.camera.project(at + axis * EPS_M))
+                else {
+                    continue;
+                };
+                let j = (p1 - p0) / EPS_M;
+                num += j.dot(target - p0);
+                den += j.dot(j);
+            }
+            if !num.is_finite() || !den.is_finite() || den <= 0.0 {
+                return None;
+            }
+            s += num / den;
+        }
+        s.is_finite().then_some(s)
+    }
+
+    /// The finger gap now and at the end of the forecast, given the hand's translation `t`.
+    fn finger_gap(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], t: Vec3) -> Option<FingerGap> {
+        let [a, b] = self.cfg.finger_ids?;
+        let ((ca, na), (cb, nb)) = (self.part_centroid(flow, depth, seg, a), self.part_centroid(flow, depth, seg, b));
+        let now = ca.distance(cb);
+        if na == 0 || nb == 0 || !now.is_finite() || now <= 1e-4 {
+            return None;
+        }
+        let out = (ca - cb) / now;
+        let sa = self.slide(flow, depth, seg, a, t, out)?;
+        let sb = self.slide(flow, depth, seg, b, t, -out)?;
+        Some(FingerGap { now, then: now + sa + sb })
+    }
+
     fn most_moving_object(
         &mut self,
         flow: &[f16],
@@ -312,13 +395,33 @@ impl ActionMapper for LtmH {
         }
         let ee = Vec3::from_array(start.ee);
 
+        // the hand without the fingers, which slide on it, when enough of it is seen
         let gripper_ids = self.cfg.gripper_ids.clone();
-        self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s));
+        let fingers = self.cfg.finger_ids.unwrap_or([-1; 2]);
+        self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s) && !fingers.contains(&s));
+        if self.points.len() < self.cfg.min_points {
+            self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s));
+        }
         let gripper = self.fit_collected(Motion::Translation)?;
         let object = self.most_moving_object(forecast, depth, seg, ee)?;
 
+        let finger_gap = gripper.and_then(|g| self.finger_gap(forecast, depth, seg, g.translation));
+
         let moving = object.filter(|o| o.moved_m > self.cfg.object_moving_m);
-        let grip = if moving.is_some_and(|o| o.ee_distance_m <= self.cfg.grasp_radius_m) { 1.0 } else { -1.0 };
+        let grasp = moving.is_some_and(|o| o.ee_distance_m <= self.cfg.grasp_radius_m);
+        let change = self.cfg.grip_change_m;
+        let grip = match (self.cfg.finger_ids.is_some(), finger_gap) {
+            // the forecast shows the fingers closing or opening, or keeping still
+            (true, Some(g)) if g.then < g.now - change => 1.0,
+            (true, Some(g)) if g.then > g.now + change => -1.0,
+            (true, Some(_)) => self.grip,
+            // AVDC's rule: grasp what is predicted to move near the hand...
+            _ if grasp => 1.0,
+            // ...else keep the grip while the fingers are hidden, or (fingers not told
+            // apart) push with an open hand
+            (true, None) => self.grip,
+            (false, _) => -1.0,
+        };
         let (subgoal, source) = match (gripper, moving) {
             (Some(g), _) => (ee + g.translation, SubgoalSource::Gripper),
             (None, Some(o)) => (ee + o.fit.displacement(o.nearest), SubgoalSource::Object),
@@ -327,7 +430,7 @@ impl ActionMapper for LtmH {
         let settle_steps = if grip > 0.0 && self.grip < 0.0 { self.cfg.grip_settle_steps } else { 0 };
         self.grip = grip;
         self.history.clear();
-        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps });
+        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps, finger_gap });
         Ok(())
     }
 
@@ -383,6 +486,7 @@ mod tests {
     const HAND: i32 = 5;
     const FINGER: i32 = 6;
     const BLOCK: i32 = 7;
+    const FINGER_R: i32 = 8;
 
     fn top_camera() -> Pinhole {
         // MuJoCo identity orientation looks down −z; image up is world +y
@@ -449,8 +553,14 @@ mod tests {
         }
         /// Zero-motion flow, except that the pixels of `ids` show their points moved by `d`.
         fn flow(&self, cam: &Pinhole, ids: &[i32], d: Vec3) -> [f16; 2 * N] {
+            let parts: HVec<(i32, Vec3), 8> = ids.iter().map(|&id| (id, d)).collect();
+            self.flow_parts(cam, &parts)
+        }
+        /// Zero-motion flow, except that the pixels of each `(id, d)` show their points moved by `d`.
+        fn flow_parts(&self, cam: &Pinhole, parts: &[(i32, Vec3)]) -> [f16; 2 * N] {
             let mut f = [f16::from_f32(motion::ZERO_MOTION); 2 * N];
-            for p in (0..N).filter(|&p| ids.contains(&self.seg[p])) {
+            for p in 0..N {
+                let Some(&(_, d)) = parts.iter().find(|(id, _)| *id == self.seg[p]) else { continue };
                 let uv = Vec2::new((p % W) as f32 + 0.5, (p / W) as f32 + 0.5);
                 let x = cam.unproject(uv.x, uv.y, self.depth[p]);
                 let (to, _) = cam.project(x + d).unwrap();
@@ -574,6 +684,83 @@ mod tests {
         assert_eq!((p.source, p.subgoal, p.grip), (SubgoalSource::Hold, ee, -1.0));
     }
 
+    /// The fingers told apart: left `FINGER`, right `FINGER_R`.
+    fn finger_config(camera: Pinhole) -> LtmHConfig {
+        let mut c = config(camera);
+        c.gripper_ids.push(FINGER_R).unwrap();
+        c.finger_ids = Some([FINGER, FINGER_R]);
+        c
+    }
+
+    /// A gripper with two one-pixel-wide fingers (columns 28 and 34) below the hand.
+    fn two_finger_scene() -> Scene {
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 36), (27, 31), 0.8);
+        s.rect(FINGER, (28, 29), (31, 34), 0.82);
+        s.rect(FINGER_R, (34, 35), (31, 34), 0.82);
+        s
+    }
+
+    #[test]
+    fn the_grip_follows_the_forecast_gap_between_the_fingers() {
+        let cam = top_camera();
+        let s = two_finger_scene();
+        let ee = s.centroid(&cam, HAND) - Vec3::new(0.0, 0.0, 0.06);
+        let d = Vec3::new(0.01, 0.0, -0.02);
+        // each finger slides `c` towards (c > 0) or away from the other, on top of the hand's `d`
+        let fingers = |c: f32| s.flow_parts(&cam, &[(HAND, d), (FINGER, d + Vec3::X * c), (FINGER_R, d - Vec3::X * c)]);
+        let mut m = LtmH::new(finger_config(cam)).unwrap();
+        let plan = |m: &mut LtmH, c: f32| {
+            m.plan(&fingers(c), &s.obs(ee)).unwrap();
+            *m.last_plan().unwrap()
+        };
+        // closing by 4 cm: close, and wait for the fingers before moving
+        let p = plan(&mut m, 0.02);
+        let g = p.finger_gap.unwrap();
+        let now = s.centroid(&cam, FINGER).distance(s.centroid(&cam, FINGER_R));
+        assert!((g.now - now).abs() < 1e-4 && (g.then - (now - 0.04)).abs() < 2e-3, "{g:?} vs {now}");
+        assert_eq!((p.grip, p.settle_steps, p.source), (1.0, 3, SubgoalSource::Gripper));
+        assert!((p.subgoal - (ee + d)).length() < 3e-3, "the hand's motion, fingers apart: {}", p.subgoal);
+        // fingers still (a closed paddle pushing, or a held object): keep the grip, no new wait
+        let p = plan(&mut m, 0.0);
+        assert_eq!((p.grip, p.settle_steps), (1.0, 0));
+        // a gap change below grip_change_m (2 × 0.5 cm < 2 cm) keeps it too
+        assert_eq!(plan(&mut m, -0.005).grip, 1.0);
+        // opening: release
+        assert_eq!(plan(&mut m, -0.02).grip, -1.0);
+        assert_eq!(plan(&mut m, 0.0).grip, -1.0);
+        assert_eq!(plan(&mut m, 0.005).grip, -1.0);
+    }
+
+    #[test]
+    fn hidden_fingers_keep_the_grip_until_a_moving_object_near_the_hand_asks_to_grasp() {
+        let cam = top_camera();
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 35), (27, 31), 0.8);
+        s.rect(BLOCK, (29, 33), (31, 34), 0.95);
+        let block = s.centroid(&cam, BLOCK);
+        let d = Vec3::new(0.0, 0.02, 0.05);
+        let mut m = LtmH::new(finger_config(cam)).unwrap();
+        // nothing moves near the hand: the gripper stays open
+        m.plan(&s.flow(&cam, &[HAND], d), &s.obs(block)).unwrap();
+        assert_eq!((m.last_plan().unwrap().grip, m.last_plan().unwrap().finger_gap), (-1.0, None));
+        // the block is lifted with the hand: grasp
+        m.plan(&s.flow(&cam, &[HAND, BLOCK], d), &s.obs(block)).unwrap();
+        assert_eq!(m.last_plan().unwrap().grip, 1.0);
+        // the hand moves on alone while the fingers cannot be seen: keep holding
+        m.plan(&s.flow(&cam, &[HAND], d), &s.obs(block)).unwrap();
+        assert_eq!(m.last_plan().unwrap().grip, 1.0);
+        // without finger_ids the same forecast opens (AVDC's push rule)
+        let mut avdc = LtmH::new(config(cam)).unwrap();
+        avdc.plan(&s.flow(&cam, &[HAND, BLOCK], d), &s.obs(block)).unwrap();
+        avdc.plan(&s.flow(&cam, &[HAND], d), &s.obs(block)).unwrap();
+        assert_eq!(avdc.last_plan().unwrap().grip, -1.0);
+        // a reset opens
+        m.reset();
+        m.plan(&s.flow(&cam, &[HAND], d), &s.obs(block)).unwrap();
+        assert_eq!(m.last_plan().unwrap().grip, -1.0);
+    }
+
     #[test]
     fn missing_depth_or_segmentation_is_a_named_error() {
         let s = top_scene();
@@ -645,6 +832,7 @@ mod tests {
     fn bad_configs_are_refused() {
         let ok = config(top_camera());
         assert!(ok.validate().is_ok());
+        assert!(LtmHConfig { finger_ids: Some([HAND, FINGER]), ..ok.clone() }.validate().is_ok());
         let mut c = ok.clone();
         c.gripper_ids.clear();
         assert!(LtmH::new(c).is_err());
@@ -658,6 +846,9 @@ mod tests {
             LtmHConfig { min_points: 2, ..ok.clone() },
             LtmHConfig { action_scale: 0.0, ..ok.clone() },
             LtmHConfig { ransac: RansacConfig { iterations: 0, ..ok.ransac }, ..ok.clone() },
+            LtmHConfig { grip_change_m: 0.0, ..ok.clone() },
+            LtmHConfig { finger_ids: Some([HAND, HAND]), ..ok.clone() },
+            LtmHConfig { finger_ids: Some([HAND, BLOCK]), ..ok.clone() },
         ] {
             assert!(matches!(bad.validate(), Err(Error::Config(_))), "{bad:?}");
         }

@@ -8,6 +8,8 @@ use ltm_core::ltm_h::{LtmH, LtmHConfig};
 
 /// Bodies that move with the fingertips (the end-effector site is between the fingers).
 pub const GRIPPER_BODIES: [&str; 3] = ["hand", "finger_left", "finger_right"];
+/// The two fingers (also in [`GRIPPER_BODIES`]): the grip follows the forecast gap between them.
+pub const FINGER_BODIES: [&str; 2] = ["finger_left", "finger_right"];
 /// Bodies that are never objects: the world, the table, the workspace marker and the arm links.
 pub const STATIC_BODIES: [&str; 7] = ["world", "table", "ws_center", "arm_base", "upper_arm", "forearm", "wrist"];
 
@@ -39,6 +41,27 @@ pub fn for_env(env: &Env, cam: &Camera) -> Result<LtmH> {
     for id in body_ids(env, &STATIC_BODIES)? {
         cfg.static_ids.push(id).map_err(|_| anyhow::anyhow!("too many static bodies"))?;
     }
+    let [l, r] = body_ids(env, &FINGER_BODIES)?[..] else { anyhow::bail!("two finger bodies expected") };
+    cfg.finger_ids = Some([l, r]);
     cfg.action_scale = crate::arm::ACTION_SCALE as f32;
     Ok(LtmH::new(cfg)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Task;
+    use crate::render::{camera_id, camera_of};
+
+    #[test]
+    fn the_scene_tells_the_two_fingers_apart() {
+        let env = Env::new(Task::PickRed, 0).unwrap();
+        let cam = camera_of(env.data(), camera_id(env.model(), "top").unwrap(), 64, 64).unwrap();
+        let h = for_env(&env, &cam).unwrap();
+        let c = h.config();
+        let fingers = body_ids(&env, &FINGER_BODIES).unwrap();
+        assert_eq!(c.finger_ids, Some([fingers[0], fingers[1]]));
+        assert!(fingers.iter().all(|id| c.gripper_ids.contains(id)));
+        assert_eq!(c.action_scale, crate::arm::ACTION_SCALE as f32);
+    }
 }
