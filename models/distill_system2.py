@@ -43,19 +43,20 @@ def a_of(t):
     return a.view(-1, 1, 1, 1)
 
 
-def x0_eps(out, x, a, prediction):
+def x0_eps(out, x, a, prediction, scale=1.0):
     if prediction == "epsilon":
         x0 = (x - (1 - a).sqrt() * out) / a.sqrt()
         eps = out
     else:
         x0 = a.sqrt() * x - (1 - a).sqrt() * out
         eps = a.sqrt() * out + (1 - a).sqrt() * x
-    return x0.clamp(-1, 1), eps
+    return x0.clamp(-scale, scale), eps
 
 
-def ddim_step(out, x, t, t_prev, prediction):
+def ddim_step(out, x, t, t_prev, prediction, scale=1.0):
+    """One DDIM step; `scale` is the signal scale (x₀ is clipped to ±scale, i.e. ±1 in model space)."""
     a, ap = a_of(t), a_of(t_prev)
-    x0, eps = x0_eps(out, x, a, prediction)
+    x0, eps = x0_eps(out, x, a, prediction, scale)
     return ap.sqrt() * x0 + (1 - ap).sqrt() * eps
 
 
@@ -65,15 +66,16 @@ def call(model, x, cond, t, text):
 
 
 @torch.no_grad()
-def sample(model, cond, text, steps, prediction, gen, autocast=True):
+def sample(model, cond, text, steps, prediction, gen, autocast=True, scale=1.0):
+    """DDIM from noise; `cond` carries the previous motion already scaled; returns model space."""
     x = torch.randn(cond.shape[0], 2, cond.shape[2], cond.shape[3], generator=gen)
     ts = leading(steps)
     for i, t in enumerate(ts):
         tp = ts[i + 1] if i + 1 < len(ts) else -1
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             out = call(model, x, cond, t, text)
-        x = ddim_step(out, x, t, tp, prediction)
-    return x
+        x = ddim_step(out, x, t, tp, prediction, scale)
+    return x / scale
 
 
 def epe(pred, tgt, side):
@@ -84,7 +86,7 @@ def epe(pred, tgt, side):
 
 
 @torch.no_grad()
-def teacher_target(teacher, x, cond, text, t, tp, substeps):
+def teacher_target(teacher, x, cond, text, t, tp, substeps, scale):
     """Teacher DDIM from x_t to t' in `substeps` steps (per-sample t, t')."""
     end = tp.clamp(min=0).float()
     for k in range(substeps):
@@ -92,7 +94,7 @@ def teacher_target(teacher, x, cond, text, t, tp, substeps):
         s2 = tp if k + 1 == substeps else (t.float() + (end - t.float()) * (k + 1) / substeps).round().long()
         with torch.autocast("cpu", dtype=torch.bfloat16):
             out = call(teacher, x, cond, s, text)
-        x = ddim_step(out, x, s, s2, "epsilon")
+        x = ddim_step(out, x, s, s2, "epsilon", scale)
     return x
 
 
@@ -125,6 +127,8 @@ def main():
     tk = torch.load(a.teacher, map_location="cpu")
     teacher.load_state_dict({k: v.float() for k, v in tk["model"].items()})
     teacher.eval().requires_grad_(False)
+    S = float(tk.get("args", {}).get("signal_scale", 1.0))
+    print(f"teacher signal scale {S}", flush=True)
     student = N.make_unet(side)
     student.load_state_dict(teacher.state_dict())
     opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
@@ -139,21 +143,21 @@ def main():
 
     ts = torch.tensor(leading(a.steps) + [-1])
     vrgb, vprev, vtgt, vtext = data.batch(a.val, np.random.default_rng(123), train=False, corrupt=False)
-    vcond = torch.cat([vrgb, vprev], 1)
+    vcond = torch.cat([vrgb, vprev * S], 1)
 
     def validate():
         g = torch.Generator().manual_seed(7)
         student.eval()
-        e = epe(sample(student, vcond, vtext, a.steps, "v_prediction", g), vtgt, side)
+        e = epe(sample(student, vcond, vtext, a.steps, "v_prediction", g, scale=S), vtgt, side)
         student.train()
         return e
 
     if start == 0:
         g = torch.Generator().manual_seed(7)
         base = {
-            "teacher_25_epe_px": epe(sample(teacher, vcond, vtext, 25, "epsilon", g), vtgt, side),
+            "teacher_25_epe_px": epe(sample(teacher, vcond, vtext, 25, "epsilon", g, scale=S), vtgt, side),
             f"teacher_{a.steps}_epe_px": epe(sample(teacher, vcond, vtext, a.steps, "epsilon",
-                                                    torch.Generator().manual_seed(7)), vtgt, side),
+                                                    torch.Generator().manual_seed(7), scale=S), vtgt, side),
             "zero_motion_epe_px": epe(torch.zeros_like(vtgt), vtgt, side),
         }
         print(f"baselines: {base}", flush=True)
@@ -165,7 +169,8 @@ def main():
         lr = T.cosine_lr(a.lr, it, a.iters, warmup=50)
         T.set_lr(opt, lr)
         rgb, prev, x0, text = data.batch(a.batch, rng, train=True)
-        cond = torch.cat([rgb, prev], 1)
+        cond = torch.cat([rgb, prev * S], 1)
+        x0 = x0 * S
         n = torch.from_numpy(rng.integers(a.steps, size=a.batch))
         t, tp = ts[n], ts[n + 1]
         at = a_of(t)
@@ -173,7 +178,7 @@ def main():
         # the first student step starts from pure noise at inference; train it on that
         first = (n == 0).view(-1, 1, 1, 1)
         xt = torch.where(first, eps, at.sqrt() * x0 + (1 - at).sqrt() * eps)
-        xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps)
+        xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps, S)
         apv = a_of(tp)
         c = ((1 - apv) / (1 - at)).sqrt()
         x0_tgt = torch.where(tp.view(-1, 1, 1, 1) < 0, xtp, (xtp - c * xt) / (apv.sqrt() - c * at.sqrt()))
@@ -194,7 +199,7 @@ def main():
             e = validate()
             log.append({"iter": it + 1, "student_epe_px": e[0], "student_epe_moving_px": e[1]})
             ck = {"model": student.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log,
-                  "args": vars(a), "prediction": "v_prediction", "steps": a.steps}
+                  "args": vars(a), "prediction": "v_prediction", "steps": a.steps, "signal_scale": S}
             T.save_checkpoint(out, ck, log)
             print(f"checkpoint at {it + 1}: student {a.steps}-step EPE {e[0]:.3f} px, moving {e[1]:.3f} px", flush=True)
 

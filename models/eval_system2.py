@@ -30,8 +30,9 @@ def session(path, threads):
     return ort.InferenceSession(str(path), o, providers=["CPUExecutionProvider"])
 
 
-def sample(sess, cond, text, steps, prediction, seed):
-    """DDIM from seeded noise, one sample at a time (the exported graphs have batch 1)."""
+def sample(sess, cond, text, steps, prediction, seed, scale=1.0):
+    """DDIM from seeded noise, one sample at a time (the exported graphs have batch 1); `cond`
+    carries the previous motion already multiplied by the signal scale; returns model space."""
     outs = []
     g = torch.Generator().manual_seed(seed)
     for b in range(cond.shape[0]):
@@ -42,8 +43,8 @@ def sample(sess, cond, text, steps, prediction, seed):
             feeds = {"sample": torch.cat([x, cond[b:b + 1]], 1).numpy(), "timestep": np.array([t], np.float32),
                      "text": text[b:b + 1].numpy()}
             out = torch.from_numpy(sess.run(None, feeds)[0])
-            x = ddim_step(out, x, t, tp, prediction)
-        outs.append(x)
+            x = ddim_step(out, x, t, tp, prediction, scale)
+        outs.append(x / scale)
     return torch.cat(outs)
 
 
@@ -54,6 +55,7 @@ def main():
     ap.add_argument("--model", action="append", required=True, help="NAME:STEPS")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--signal-scale", type=float, default=1.0, help="for a model given as a path")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     data = ltm_data.System2Pairs(a.data, seed=0)
@@ -68,12 +70,14 @@ def main():
         entry = next((e for e in manifest["models"] if e["role"] == "system2" and e["variant"] == name), None)
         path = TRAINED / entry["file"] if entry else pathlib.Path(name)
         pred = entry["prediction"] if entry else ("v_prediction" if "student" in name else "epsilon")
+        scale = float(entry.get("signal_scale", 1.0)) if entry else a.signal_scale
         sess = session(path, a.threads)
         t0 = time.time()
-        x = sample(sess, cond, text, int(steps), pred, seed=11)
+        c = torch.cat([cond[:, :3], cond[:, 3:] * scale], 1)
+        x = sample(sess, c, text, int(steps), pred, seed=11, scale=scale)
         ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
         e_all, e_mov = epe(x, tgt, side)
-        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "epe_px": e_all,
+        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "signal_scale": scale, "epe_px": e_all,
                      "epe_moving_px": e_mov, "ms_per_step": ms, "bytes": path.stat().st_size})
         print(rows[-1], flush=True)
     print(f"\n{a.pairs} held-out pairs (seeds 0-4, every task x camera), {side} px, onnxruntime {a.threads} thread(s)\n")

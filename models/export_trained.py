@@ -50,9 +50,9 @@ def register(out, entry):
     mp.write_text(json.dumps(m, indent=1) + "\n")
 
 
-def unet_entry(name, variant, size, steps, prediction, **extra):
+def unet_entry(name, variant, size, steps, prediction, signal_scale, **extra):
     return {"name": name, "role": "system2", "variant": variant, "file": f"{name}.onnx", "size": size,
-            "steps": steps, "prediction": prediction,
+            "steps": steps, "prediction": prediction, "signal_scale": signal_scale,
             "contract": {"in_channels": C.UNET_IN_CHANNELS, "out_channels": C.UNET_OUT_CHANNELS,
                          "text_dim": C.TEXT_EMBED_DIM}, **extra}
 
@@ -73,7 +73,8 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
     lines = [
         f"- files: {', '.join(f'`{x}`' for x in files)} (manifest variant `{variant}`)",
         f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode); "
-        f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1)",
+        f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1 in model space, signal scale "
+        f"{float(ck.get('signal_scale', ck['args'].get('signal_scale', 1.0))):g})",
         f"- training: {ck['iter']} iterations, batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast, "
         f"~{el / 60:.0f} min wall time in the last run on 2 CPU cores; data `{ck['args']['data']}` "
         "(simulator episodes, host/sim/DATASET.md; held-out seeds 0-4 never trained on)",
@@ -81,14 +82,17 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
     if variant == "teacher":
         lines.append(f"- objective: DDPM ε, 1000 steps, linear betas 1e-4..0.02; final validation ε-MSE "
                      f"{vals[-1]['val_loss'] if vals else float('nan'):.4f}")
-        lines.append("- command: `models/.venv/bin/python models/train_system2.py --data models/data/sim64 --iters 3000` "
-                     "(resumable: `--resume`)")
+        ta = ck["args"]
+        init = f" --init {ta['init']}" if ta.get("init") else ""
+        lines.append(f"- command: `models/.venv/bin/python models/train_system2.py --data {ta['data']} --out {ta['out']}"
+                     f"{init} --signal-scale {ta.get('signal_scale', 1.0):g} --iters {ta['iters']} --batch {ta['batch']} "
+                     f"--threads {ta['threads']}` (resumable: `--resume OUT/ckpt.pt`)")
     else:
         ta = ck["args"]
         lines.append(f"- distilled from the teacher by `models/distill_system2.py` ({ta['steps']} student steps, "
                      f"{ta['teacher_substeps']} teacher DDIM steps per student step, v-prediction)")
-        lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data models/data/sim64 "
-                     f"--teacher models/runs/system2/ckpt.pt --iters {ta['iters']}`")
+        lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data {ta['data']} "
+                     f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}`")
     metrics = OUT / "metrics_system2.md"
     if metrics.exists():
         lines += ["", "## Pixel-motion error (all System-2 models)", "", metrics.read_text().strip()]
@@ -107,18 +111,19 @@ def export_system2(a, out, rng, s):
     text = rng.normal(0, 0.05, (1, C.TEXT_TOKENS, C.TEXT_EMBED_DIM)).astype(np.float32)
     args = (torch.from_numpy(sample), torch.from_numpy(t), torch.from_numpy(text))
     name = a.name
+    scale = float(ck.get("signal_scale", ck["args"].get("signal_scale", 1.0)))
     p = out / f"{name}.onnx"
     export(m, args, C.UNET_INPUTS, C.UNET_OUTPUT, p)
     files = [p.name]
     if a.form != "fp32":
         quantize.compress_file(p, p, a.form)
     golden(p, {"sample": sample, "timestep": t, "text": text}, name, out)
-    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, form=a.form, params=N.n_params(unet)))
+    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, scale, form=a.form, params=N.n_params(unet)))
     if a.quant:
         q = out / f"{name}_{a.quant}.onnx"
         quantize.compress_file(p, q, a.quant)
         golden(q, {"sample": sample, "timestep": t, "text": text}, q.stem, out)
-        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, form=a.quant,
+        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, scale, form=a.quant,
                                  params=N.n_params(unet)))
         files.append(q.name)
     f = flops(m, args)

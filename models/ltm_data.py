@@ -107,11 +107,12 @@ class System2Pairs:
         return rgb, prev, tgt, text
 
     @torch.no_grad()
-    def val_loss(self, model, alphas, rng, n=64):
+    def val_loss(self, model, alphas, rng, n=64, scale=1.0):
         if not self.index["val"]:
             return float("nan")
         model.eval()
         rgb, prev, tgt, text = self.batch(n, rng, train=False, corrupt=False)
+        prev, tgt = prev * scale, tgt * scale
         noise = torch.randn_like(tgt)
         t = torch.randint(0, C.TRAIN_TIMESTEPS, (n,))
         at = alphas[t].view(-1, 1, 1, 1)

@@ -4,7 +4,12 @@ y(i, i+k) from (x_i, y(i, i-k), sentence), with the DDPM epsilon objective
 
 - 1000 training steps, linear betas 1e-4..0.02 (diffusers DDPMScheduler defaults: the same
   schedule the core's DDIM sampler uses);
-- targets and conditions in model space (ltm_contract; flow / (MOTION_RANGE * side));
+- targets and conditions in model space (ltm_contract; flow / (MOTION_RANGE * side)), times
+  --signal-scale: model-space motion has std ~0.065 (most pixels are static), so at scale 1 the
+  signal drowns in unit noise for almost every timestep (SNR < 0.01 above t ~ 150) and the
+  sampler must create the whole forecast in its last step; scale 8 brings the data std to ~0.5
+  (Chen 2023, "On the importance of noise scheduling"; EDM's sigma_data). The core divides the
+  sample by the same scale (manifest `signal_scale`);
 - previous motion is corrupted with 50 % chance (a random amount of Gaussian noise), and is
   zero motion at the first forecast of an episode;
 - frame pairs without motion are filtered out, except the episode ends, which are kept with a
@@ -42,6 +47,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ckpt-every", type=int, default=200)
     ap.add_argument("--resume", default=None, help="checkpoint .pt to resume from")
+    ap.add_argument("--init", default=None, help="checkpoint .pt whose weights start a new run (fresh optimiser, iteration 0)")
+    ap.add_argument("--signal-scale", type=float, default=8.0, help="model-space motion is multiplied by this in the diffusion")
     ap.add_argument("--fp32", action="store_true", help="disable bf16 autocast")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hold-out", type=int, default=5, help="episodes per (task) held out for validation")
@@ -60,6 +67,11 @@ def main():
     start = 0
     log = []
     ck = torch.load(a.resume, map_location="cpu") if a.resume else None
+    if ck and abs(ck["args"].get("signal_scale", 1.0) - a.signal_scale) > 1e-9:
+        raise SystemExit(f"--signal-scale {a.signal_scale} != the resumed run's {ck['args'].get('signal_scale', 1.0)}")
+    if a.init:
+        model.load_state_dict({k: v.float() for k, v in torch.load(a.init, map_location="cpu")["model"].items()})
+        print(f"weights from {a.init}", flush=True)
     if ck:
         model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
     train_model, model = dist.wrap(model)
@@ -78,6 +90,7 @@ def main():
         lr = T.cosine_lr(a.lr, it, a.iters, warmup=200)
         T.set_lr(opt, lr)
         rgb, prev, target, text = (v.to(dev) for v in data.batch(a.batch, rng, train=True))
+        prev, target = prev * a.signal_scale, target * a.signal_scale
         noise = torch.randn_like(target)
         t = torch.randint(0, C.TRAIN_TIMESTEPS, (target.shape[0],), device=dev)
         at = ac.to(dev)[t].view(-1, 1, 1, 1)
@@ -95,7 +108,7 @@ def main():
             print(f"it {it} loss {loss.item():.4f} lr {lr:.2e} {el / max(1, it - start + 1):.2f}s/it", flush=True)
             log.append({"iter": it, "loss": float(loss.item()), "elapsed_s": el})
         if ((it + 1) % a.ckpt_every == 0 or it + 1 == a.iters) and dist.main:
-            val = data.val_loss(model.cpu(), ac, rng)
+            val = data.val_loss(model.cpu(), ac, rng, scale=a.signal_scale)
             model.to(dev)
             log.append({"iter": it + 1, "val_loss": val})
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}

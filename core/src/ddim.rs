@@ -35,8 +35,14 @@ pub struct DdimConfig {
     pub beta_end: f32,
     /// Model parameterisation.
     pub prediction: Prediction,
-    /// Clamp predicted x₀ to `[-r, r]` (diffusers `clip_sample` / `clip_sample_range`).
+    /// Clamp predicted x₀ to `[-r, r]` (diffusers `clip_sample` / `clip_sample_range`), `r`
+    /// in model space: the sampler clamps to `±r · signal_scale`.
     pub clip_sample: Option<f32>,
+    /// The denoiser's sample space is model space × `signal_scale` (the training script's
+    /// `--signal-scale`): model-space motion has a small spread (most pixels are static), so a
+    /// scale > 1 keeps it above the noise for more of the schedule. [`crate::system2::System2`]
+    /// scales the previous-motion condition by it and divides the sample by it at the end.
+    pub signal_scale: f32,
     /// Use ᾱ = 1 for the step after the last (diffusers `set_alpha_to_one`).
     pub set_alpha_to_one: bool,
     /// Added to every timestep (diffusers `steps_offset`).
@@ -52,6 +58,7 @@ impl Default for DdimConfig {
             beta_end: BETA_END,
             prediction: Prediction::Epsilon,
             clip_sample: Some(1.0),
+            signal_scale: 1.0,
             set_alpha_to_one: true,
             steps_offset: 0,
         }
@@ -103,6 +110,9 @@ impl Ddim {
             && !(r.is_finite() && r > 0.0)
         {
             return Err(Error::Config("clip_sample range must be finite and positive"));
+        }
+        if !(cfg.signal_scale.is_finite() && cfg.signal_scale > 0.0 && cfg.signal_scale <= 1000.0) {
+            return Err(Error::Config("signal_scale must be in (0, 1000]"));
         }
         let ratio = cfg.train_timesteps / cfg.steps as u32;
         let last = (cfg.steps as u32 - 1).checked_mul(ratio).and_then(|v| v.checked_add(cfg.steps_offset));
@@ -163,7 +173,7 @@ impl Ddim {
         let sb = libm::sqrtf(1.0 - st.alpha_prod);
         let sa_prev = libm::sqrtf(st.alpha_prod_prev);
         let dir = libm::sqrtf(1.0 - st.alpha_prod_prev);
-        let clip = self.cfg.clip_sample;
+        let clip = self.cfg.clip_sample.map(|r| r * self.cfg.signal_scale);
         for (x, m) in sample.iter_mut().zip(model_out) {
             let (xt, out) = (x.to_f32(), m.to_f32());
             let (mut x0, eps) = match self.cfg.prediction {
@@ -202,6 +212,8 @@ mod tests {
             DdimConfig { steps: MAX_DDIM_STEPS + 1, ..Default::default() },
             DdimConfig { beta_start: 0.5, beta_end: 0.1, ..Default::default() },
             DdimConfig { clip_sample: Some(f32::NAN), ..Default::default() },
+            DdimConfig { signal_scale: 0.0, ..Default::default() },
+            DdimConfig { signal_scale: f32::INFINITY, ..Default::default() },
             DdimConfig { steps: 4, steps_offset: 300, ..Default::default() },
             DdimConfig { steps: 25, steps_offset: u32::MAX - 100, ..Default::default() },
             DdimConfig { steps: 2, train_timesteps: u32::MAX, ..Default::default() },

@@ -98,6 +98,10 @@ impl<'a, D: Denoiser> System2<'a, D> {
                     return Err(Error::NonFinite(Stage::Input));
                 }
                 motion::flow_enc_to_model(p, prev)?;
+                let scale = self.ddim.config().signal_scale;
+                if scale != 1.0 {
+                    prev.iter_mut().for_each(|v| *v = f16::from_f32(v.to_f32() * scale));
+                }
             }
             None => prev.iter_mut().for_each(|v| *v = f16::ZERO),
         }
@@ -116,6 +120,75 @@ impl<'a, D: Denoiser> System2<'a, D> {
                 return Err(Error::NonFinite(Stage::Sampler));
             }
         }
-        motion::flow_model_to_enc(&self.bufs.unet_in[..flow_n], out_flow)
+        let sample = &mut self.bufs.unet_in[..flow_n];
+        let inv = 1.0 / self.ddim.config().signal_scale;
+        if inv != 1.0 {
+            sample.iter_mut().for_each(|v| *v = f16::from_f32(v.to_f32() * inv));
+        }
+        motion::flow_model_to_enc(sample, out_flow)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ddim::Prediction;
+    use crate::error::ModelError;
+
+    /// A v-prediction denoiser whose x₀ is `x0` everywhere (in sample space); it records the
+    /// previous-motion condition it was given.
+    struct ConstX0 {
+        shape: ImageShape,
+        ddim: Ddim,
+        x0: f32,
+        seen_prev: f32,
+    }
+
+    impl Denoiser for ConstX0 {
+        fn shape(&self) -> ImageShape {
+            self.shape
+        }
+        fn denoise(&mut self, input: &[f16], timestep: u32, _text: &[f16], out: &mut [f16]) -> Result<(), ModelError> {
+            let n = self.shape.pixels();
+            self.seen_prev = input[UNET_PREV_FLOW_AT * n].to_f32();
+            let a = self.ddim.steps().iter().find(|s| s.timestep == timestep).map_or(1.0, |s| s.alpha_prod);
+            let (sa, sb) = (libm::sqrtf(a), libm::sqrtf(1.0 - a));
+            for (o, x) in out.iter_mut().zip(&input[..2 * n]) {
+                *o = f16::from_f32((sa * x.to_f32() - self.x0) / sb);
+            }
+            Ok(())
+        }
+    }
+
+    fn forecast(scale: f32, x0: f32, prev_enc: f32) -> (f32, f32) {
+        let shape = ImageShape { height: 64, width: 64 };
+        let cfg =
+            DdimConfig { steps: 4, prediction: Prediction::VPrediction, signal_scale: scale, ..Default::default() };
+        let den = ConstX0 { shape, ddim: Ddim::new(cfg).unwrap(), x0, seen_prev: f32::NAN };
+        let (ni, no) = System2Buffers::lens(shape);
+        let (mut a, mut b) = (std::vec![f16::ZERO; ni], std::vec![f16::ZERO; no]);
+        let mut s2 = System2::new(den, cfg, System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let frame = std::vec![128u8; shape.pixels() * 3];
+        let prev = std::vec![f16::from_f32(prev_enc); no];
+        let text = std::vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM];
+        let mut out = std::vec![f16::ZERO; no];
+        s2.forecast(&frame, Some(&prev), &text, 3, &mut out).unwrap();
+        assert!(out.iter().all(|v| *v == out[0]));
+        (out[0].to_f32(), s2.denoiser().seen_prev)
+    }
+
+    #[test]
+    fn signal_scale_scales_condition_and_unscales_sample() {
+        // scale 1: x₀ = 0.5 in model space is encoded 0.75; prev enc 0.75 is model 0.5
+        let (out, prev) = forecast(1.0, 0.5, 0.75);
+        assert!((out - 0.75).abs() < 1e-3 && (prev - 0.5).abs() < 1e-3, "{out} {prev}");
+        // scale 8: sample space 4.0 is model 0.5; the condition arrives as 4.0
+        let (out, prev) = forecast(8.0, 4.0, 0.75);
+        assert!((out - 0.75).abs() < 1e-3 && (prev - 4.0).abs() < 1e-2, "{out} {prev}");
+        // the clip range scales too: sample 20 clamps to 8 = model 1 = enc 1
+        let (out, _) = forecast(8.0, 20.0, 0.5);
+        assert!((out - 1.0).abs() < 1e-3, "{out}");
+        let (out, _) = forecast(1.0, 2.0, 0.5);
+        assert!((out - 1.0).abs() < 1e-3, "{out}");
     }
 }

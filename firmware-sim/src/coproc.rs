@@ -100,8 +100,8 @@ impl Model {
 }
 
 /// Reads `manifest.json`: the 64-px System-2 student if listed, else the teacher with
-/// `steps` DDIM steps. Returns (file path, steps, prediction, description).
-pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::PathBuf, usize, Prediction, String)> {
+/// `steps` DDIM steps. Returns (file path, sampler, description).
+pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::PathBuf, DdimConfig, String)> {
     let path = dir.join("manifest.json");
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
@@ -121,18 +121,13 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
         Some("v_prediction") => Prediction::VPrediction,
         _ => Prediction::Epsilon,
     };
-    let desc = format!("{} ({} DDIM steps)", file, steps);
-    Ok((dir.join(file), steps, pred, desc))
+    let signal_scale = m["signal_scale"].as_f64().map_or(1.0, |v| v as f32);
+    let desc = format!("{} ({} DDIM steps, signal scale {})", file, steps, signal_scale);
+    Ok((dir.join(file), DdimConfig { steps, prediction: pred, signal_scale, ..Default::default() }, desc))
 }
 
-pub fn tract_system2(
-    path: &std::path::Path,
-    steps: usize,
-    prediction: Prediction,
-    bufs: System2Buffers<'static>,
-) -> Result<Model> {
+pub fn tract_system2(path: &std::path::Path, cfg: DdimConfig, bufs: System2Buffers<'static>) -> Result<Model> {
     let net = TractUnet::load(path, SHAPE)?;
-    let cfg = DdimConfig { steps, prediction, ..Default::default() };
     Ok(Model::Tract(Box::new(System2::new(net, cfg, bufs)?)))
 }
 

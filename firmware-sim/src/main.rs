@@ -253,7 +253,7 @@ fn run(args: &Args) -> Result<()> {
     let text = take(memory::TEXT_EMB.take(), "text")?;
     let s2 = match s2kind {
         S2Kind::Model => {
-            let (path, steps, pred, desc) = coproc::pick_model(&args.models, args.steps)?;
+            let (path, cfg, desc) = coproc::pick_model(&args.models, args.steps)?;
             let sentence = world.instruction().to_owned();
             let mut enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
             let e = enc.embed(&sentence)?;
@@ -264,7 +264,7 @@ fn run(args: &Args) -> Result<()> {
                 *t = f16::from_f32(v);
             }
             let bufs = s2_buffers(args.profile)?;
-            (coproc::tract_system2(&path, steps, pred, bufs)?, desc)
+            (coproc::tract_system2(&path, cfg, bufs)?, desc)
         }
         S2Kind::ClosedForm => {
             (coproc::closed_form(args.steps, s2_buffers(args.profile)?)?, format!("{} DDIM steps", args.steps))

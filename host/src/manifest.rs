@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use ltm_core::config::{
     ACTION_DIM, MAX_DDIM_STEPS, TEXT_EMBED_DIM, UNET_IN_CHANNELS, UNET_OUT_CHANNELS, VIT_IN_CHANNELS,
 };
-use ltm_core::ddim::Prediction;
+use ltm_core::ddim::{Ddim, DdimConfig, Prediction};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
@@ -46,6 +46,9 @@ pub struct ModelEntry {
     /// `epsilon` or `v_prediction` (System 2).
     #[serde(default)]
     pub prediction: Option<String>,
+    /// The diffusion's sample space is model space × this (System 2; absent = 1).
+    #[serde(default)]
+    pub signal_scale: Option<f32>,
     /// sha256 of the file, hex.
     pub sha256: String,
     /// The contract.
@@ -63,6 +66,14 @@ impl ModelEntry {
             Some("v_prediction") => Ok(Prediction::VPrediction),
             Some(p) => bail!("{}: unknown prediction type {p:?}", self.name),
         }
+    }
+
+    /// The sampler this System-2 model is run with at `steps` DDIM steps.
+    pub fn ddim(&self, steps: usize) -> Result<DdimConfig> {
+        let signal_scale = self.signal_scale.unwrap_or(1.0);
+        let cfg = DdimConfig { steps, prediction: self.prediction()?, signal_scale, ..Default::default() };
+        Ddim::new(cfg).map_err(|e| anyhow::anyhow!("{}: sampler at {steps} steps: {e}", self.name))?;
+        Ok(cfg)
     }
 }
 
@@ -139,7 +150,7 @@ impl Manifest {
             Some(s) if (1..=MAX_DDIM_STEPS).contains(&s) => {}
             s => bail!("{}: step count {s:?} is not in 1..={MAX_DDIM_STEPS}", e.name),
         }
-        e.prediction()?;
+        e.ddim(e.steps.unwrap_or(1))?;
         Ok(e)
     }
 

@@ -20,7 +20,6 @@ use ltm_core::control::{
     Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, Forecaster, Observation, PrevMotion, Safety,
     ZeroForecast,
 };
-use ltm_core::ddim::DdimConfig;
 use ltm_core::flow::{self, DenseFlow, FlowConfig};
 use ltm_core::system1::LearnedSystem1;
 use ltm_core::system2::{System2, System2Buffers};
@@ -301,7 +300,7 @@ impl Factory {
                     .with_context(|| format!("loading System 2 {}", u.path.display()))?;
                 let (ni, no) = System2Buffers::lens(shape);
                 let bufs = System2Buffers { unet_in: leak(f16::ZERO, ni), unet_out: leak(f16::ZERO, no) };
-                let ddim = DdimConfig { steps: self.steps, prediction: u.prediction()?, ..Default::default() };
+                let ddim = u.ddim(self.steps)?;
                 Sys2Kind::Unet(Box::new(System2::new(net, ddim, bufs)?))
             }
             None if self.oracle => Sys2Kind::Oracle(shape, vec![]),

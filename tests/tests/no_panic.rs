@@ -64,6 +64,7 @@ fn random_bad_inputs_never_panic() {
             steps_offset: if case % 4 == 0 { r.next_u64() as u32 } else { (r.next_u64() % 3) as u32 },
             train_timesteps: if case % 7 == 0 { r.next_u64() as u32 } else { 1000 },
             set_alpha_to_one: case % 2 == 1,
+            signal_scale: [1.0, 8.0, 0.0, -3.0, f32::NAN][case % 5],
         };
         if let Ok(d) = Ddim::new(cfg) {
             let n = 1 + (r.next_u64() % 40) as usize;

@@ -36,6 +36,9 @@ pub struct Args {
     /// The model predicts v instead of ε.
     #[arg(long)]
     pub v_prediction: bool,
+    /// The diffusion's sample space is model space × this (the manifest's `signal_scale`).
+    #[arg(long, default_value_t = 1.0)]
+    pub signal_scale: f32,
     /// Threads for tract's matrix products.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
@@ -110,7 +113,7 @@ pub fn run(a: Args) -> Result<()> {
     let (n_in, n_out) = System2Buffers::lens(shape);
     let (mut unet_in, mut unet_out) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
     let prediction = if a.v_prediction { Prediction::VPrediction } else { Prediction::Epsilon };
-    let cfg = DdimConfig { steps: a.steps, prediction, ..Default::default() };
+    let cfg = DdimConfig { steps: a.steps, prediction, signal_scale: a.signal_scale, ..Default::default() };
     let mut s2 = System2::new(unet, cfg, System2Buffers { unet_in: &mut unet_in, unet_out: &mut unet_out })?;
 
     let mut flow = vec![f16::ZERO; n_out];
