@@ -7,6 +7,8 @@ use super::MAX_PATCH;
 use super::image::{sample, warp_block};
 
 const PATCH_PX: usize = MAX_PATCH * MAX_PATCH;
+/// A patch's bilinear support, `(MAX_PATCH + 1)²`.
+const BLOCK_PX: usize = (MAX_PATCH + 1) * (MAX_PATCH + 1);
 /// How much better (grey levels² per pixel of mean-normalised SSD) zero motion must fit than
 /// the propagated starts to replace them.
 const ZERO_MARGIN: f32 = 1.0;
@@ -48,6 +50,9 @@ impl Grid {
 pub(super) struct Search {
     pub iterations: usize,
     pub zero_start: bool,
+    /// A patch whose plain SSD between the two frames, in place, is at most this many grey
+    /// levels² per pixel is still: zero motion, no search (negative = never).
+    pub still_ssd: f32,
     pub gx: Grid,
     pub gy: Grid,
 }
@@ -64,6 +69,22 @@ struct Template {
     inv: [f32; 3],
 }
 
+/// Working space of [`Template::residual`], allocated once per level (on the stack).
+struct Work {
+    /// A border patch's clamped bilinear support (also the general path's warped block).
+    block: [f32; BLOCK_PX],
+    /// Horizontally interpolated support rows.
+    hb: [f32; (MAX_PATCH + 1) * MAX_PATCH],
+    /// The residual `d` per patch pixel.
+    d: [f32; PATCH_PX],
+}
+
+impl Work {
+    fn new() -> Work {
+        Work { block: [0.0; BLOCK_PX], hb: [0.0; (MAX_PATCH + 1) * MAX_PATCH], d: [0.0; PATCH_PX] }
+    }
+}
+
 /// Sums over a patch of the residual `d = I_t(x + u) − T(x)`.
 struct Residual {
     sd: f32,
@@ -74,16 +95,25 @@ struct Residual {
 }
 
 impl Template {
-    fn load(lv: &Level<'_>, grad: (&[f32], &[f32]), x0: usize, y0: usize, pw: usize, ph: usize) -> Template {
-        let mut tp = Template {
+    fn new() -> Template {
+        Template {
             t: [0.0; PATCH_PX],
             gx: [0.0; PATCH_PX],
             gy: [0.0; PATCH_PX],
-            n: pw * ph,
+            n: 0,
             sgx: 0.0,
             sgy: 0.0,
             inv: [0.0; 3],
-        };
+        }
+    }
+
+    /// Loads the `pw × ph` patch at `(x0, y0)` (reusing the arrays: no per-patch zeroing).
+    fn load(&mut self, lv: &Level<'_>, grad: (&[f32], &[f32]), x0: usize, y0: usize, pw: usize, ph: usize) {
+        let tp = self;
+        tp.n = pw * ph;
+        tp.sgx = 0.0;
+        tp.sgy = 0.0;
+        tp.inv = [0.0; 3];
         let (mut hxx, mut hxy, mut hyy) = (0.0f32, 0.0f32, 0.0f32);
         for r in 0..ph {
             let src = (y0 + r) * lv.w + x0;
@@ -111,7 +141,6 @@ impl Template {
         if det > 0.0 && det.is_finite() {
             tp.inv = [hyy / det, -hxy / det, hxx / det];
         }
-        tp
     }
 
     /// Sums of the residual with the block's top-left at `at` in the target (`w × h`).
@@ -122,19 +151,20 @@ impl Template {
         h: usize,
         at: (f32, f32),
         dims: (usize, usize),
-        buf: &mut [f32],
+        wk: &mut Work,
     ) -> Residual {
         let fast = match dims.0 {
-            4 => self.residual_n::<4>(tg, w, h, at, dims.1),
-            8 => self.residual_n::<8>(tg, w, h, at, dims.1),
-            12 => self.residual_n::<12>(tg, w, h, at, dims.1),
-            16 => self.residual_n::<16>(tg, w, h, at, dims.1),
+            4 => self.residual_n::<4>(tg, w, h, at, dims.1, wk),
+            8 => self.residual_n::<8>(tg, w, h, at, dims.1, wk),
+            12 => self.residual_n::<12>(tg, w, h, at, dims.1, wk),
+            16 => self.residual_n::<16>(tg, w, h, at, dims.1, wk),
             _ => None,
         };
         if let Some(r) = fast {
             return r;
         }
         let n = self.n;
+        let buf = &mut wk.block;
         warp_block(tg, w, h, at, dims, buf);
         let (mut sd, mut sx, mut sy, mut sdd) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
         for (((&i, &t), &gx), &gy) in buf[..n].iter().zip(&self.t[..n]).zip(&self.gx[..n]).zip(&self.gy[..n]) {
@@ -158,6 +188,7 @@ impl Template {
         h: usize,
         at: (f32, f32),
         ph: usize,
+        wk: &mut Work,
     ) -> Option<Residual> {
         let xf = libm::floorf(at.0);
         let yf = libm::floorf(at.1);
@@ -167,58 +198,68 @@ impl Template {
         if inside {
             let start = y0 as usize * w + x0 as usize;
             let src = tg.get(start..start + ph * w + P + 1)?;
-            return self.kernel::<P>(src, w, ph, frac);
+            return self.kernel::<P>(src, w, ph, frac, &mut wk.hb, &mut wk.d);
         }
-        let mut block = [0.0f32; (MAX_PATCH + 1) * (MAX_PATCH + 1)];
         let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
         let mut cols = [0usize; MAX_PATCH + 1];
         for (c, col) in cols[..=P].iter_mut().enumerate() {
             *col = clamp(x0 + c as isize, w);
         }
-        for (r, dst) in block.chunks_exact_mut(P + 1).take(ph + 1).enumerate() {
+        for (r, dst) in wk.block.chunks_exact_mut(P + 1).take(ph + 1).enumerate() {
             let row = tg.get(clamp(y0 + r as isize, h) * w..)?;
             for (d, &c) in dst.iter_mut().zip(&cols[..=P]) {
                 *d = *row.get(c)?;
             }
         }
-        self.kernel::<P>(&block[..(ph + 1) * (P + 1)], P + 1, ph, frac)
+        self.kernel::<P>(wk.block.get(..(ph + 1) * (P + 1))?, P + 1, ph, frac, &mut wk.hb, &mut wk.d)
     }
 
     /// Residual sums for a `P × ph` block whose `(ph + 1) × (P + 1)` bilinear support starts
     /// at `src[0]` with row pitch `pitch`. Interpolation is separable: each support row is
-    /// interpolated horizontally once and shared by the two output rows it touches.
+    /// interpolated horizontally once and shared by the two output rows it touches. Written
+    /// as flat passes over the block (interpolate, residual, then one reduction per sum, each
+    /// with lane-wise partial sums) so that every pass vectorises without shuffles.
     #[inline(always)]
-    fn kernel<const P: usize>(&self, src: &[f32], pitch: usize, ph: usize, (fx, fy): (f32, f32)) -> Option<Residual> {
-        let hrow = |r: usize| -> Option<[f32; P]> {
+    #[allow(clippy::too_many_arguments)]
+    fn kernel<const P: usize>(
+        &self,
+        src: &[f32],
+        pitch: usize,
+        ph: usize,
+        (fx, fy): (f32, f32),
+        hb: &mut [f32],
+        d: &mut [f32],
+    ) -> Option<Residual> {
+        let n = ph * P;
+        for (r, out) in hb.chunks_exact_mut(P).take(ph + 1).enumerate() {
             let a = src.get(r * pitch..r * pitch + P + 1)?;
-            let (a0, a1): (&[f32; P], &[f32; P]) = (a.get(..P)?.try_into().ok()?, a.get(1..)?.try_into().ok()?);
-            let mut out = [0.0f32; P];
-            for c in 0..P {
-                out[c] = a0[c] + fx * (a1[c] - a0[c]);
+            for ((o, &a0), &a1) in out.iter_mut().zip(&a[..P]).zip(&a[1..]) {
+                *o = a0 + fx * (a1 - a0);
             }
-            Some(out)
-        };
-        let (mut sd, mut sx, mut sy, mut sdd) = ([0.0f32; P], [0.0f32; P], [0.0f32; P], [0.0f32; P]);
-        let mut top = hrow(0)?;
-        for r in 0..ph {
-            let bot = hrow(r + 1)?;
-            let o = r * P;
-            let t: &[f32; P] = self.t.get(o..o + P)?.try_into().ok()?;
-            let gx: &[f32; P] = self.gx.get(o..o + P)?.try_into().ok()?;
-            let gy: &[f32; P] = self.gy.get(o..o + P)?.try_into().ok()?;
-            for c in 0..P {
-                let d = top[c] + fy * (bot[c] - top[c]) - t[c];
-                sd[c] += d;
-                sx[c] += gx[c] * d;
-                sy[c] += gy[c] * d;
-                sdd[c] += d * d;
-            }
-            top = bot;
         }
-        let sum = |v: [f32; P]| v.iter().sum::<f32>();
-        let (sd, sdd) = (sum(sd), sum(sdd));
-        Some(Residual { sd, sgd_x: sum(sx), sgd_y: sum(sy), cost: sdd - sd * sd / self.n as f32 })
+        let (top, bot, t) = (hb.get(..n)?, hb.get(P..P + n)?, self.t.get(..n)?);
+        for (((d, &a), &b), &t) in d.get_mut(..n)?.iter_mut().zip(top).zip(bot).zip(t) {
+            *d = a + fy * (b - a) - t;
+        }
+        let d = &d[..n];
+        let sd = lane_sum(d, d, |x, _| x);
+        let sdd = lane_sum(d, d, |x, y| x * y);
+        let sx = lane_sum(d, self.gx.get(..n)?, |x, y| x * y);
+        let sy = lane_sum(d, self.gy.get(..n)?, |x, y| x * y);
+        Some(Residual { sd, sgd_x: sx, sgd_y: sy, cost: sdd - sd * sd / self.n as f32 })
     }
+}
+
+/// `Σ f(a_i, b_i)` over two slices of a length divisible by 4, accumulated in four lanes.
+#[inline(always)]
+fn lane_sum(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut acc = [0.0f32; 4];
+    for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+        for k in 0..4 {
+            acc[k] += f(x[k], y[k]);
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// Runs the patch search on one level. `init` gives each patch's starting flow (from the
@@ -231,17 +272,23 @@ pub(super) fn search(
     patches: &mut [f32],
 ) {
     let (pw, ph) = (s.gx.p, s.gy.p);
-    let mut buf = [0.0f32; PATCH_PX];
+    let mut buf = Work::new();
+    let mut tp = Template::new();
     // Keeps every sample finite and near the image: a flow past one image side is meaningless.
     let (lim_x, lim_y) = (lv.w as f32, lv.h as f32);
     for j in 0..s.gy.count {
         let y0 = s.gy.pos(j);
         for i in 0..s.gx.count {
             let x0 = s.gx.pos(i);
-            let tp = Template::load(lv, grad, x0, y0, pw, ph);
+            let k = j * s.gx.count + i;
+            if s.still_ssd >= 0.0 && in_place_ssd(lv, x0, y0, pw, ph) <= s.still_ssd * (pw * ph) as f32 {
+                patches[2 * k] = 0.0;
+                patches[2 * k + 1] = 0.0;
+                continue;
+            }
+            tp.load(lv, grad, x0, y0, pw, ph);
             let (fx, fy) = (x0 as f32, y0 as f32);
             let centre = (fx + 0.5 * (pw - 1) as f32, fy + 0.5 * (ph - 1) as f32);
-            let k = j * s.gx.count + i;
 
             // Spatial propagation: start from whichever of the coarse guess and the already
             // solved left / upper neighbours fits best.
@@ -295,6 +342,17 @@ pub(super) fn search(
     }
 }
 
+/// `Σ (I_t − I_r)²` over the `pw × ph` patch at `(x0, y0)`, at zero motion.
+fn in_place_ssd(lv: &Level<'_>, x0: usize, y0: usize, pw: usize, ph: usize) -> f32 {
+    let mut acc = 0.0f32;
+    for r in 0..ph {
+        let row = (y0 + r) * lv.w + x0;
+        let (a, b) = (&lv.rf[row..row + pw], &lv.tg[row..row + pw]);
+        acc += a.iter().zip(b).map(|(a, b)| (b - a) * (b - a)).sum::<f32>();
+    }
+    acc
+}
+
 /// Densification (Kroeger et al. eq. 3): every pixel's flow is the average of the flows of the
 /// patches covering it, each weighted by `1 / max(1, |I_t(x + u) − I_r(x)|)`. Writes `u`, `v`
 /// (`w·h` each) and uses `wsum` (`w·h`) as the weight accumulator.
@@ -312,16 +370,20 @@ pub(super) fn densify(lv: &Level<'_>, s: &Search, patches: &[f32], u: &mut [f32]
             let x0 = s.gx.pos(i);
             let k = j * s.gx.count + i;
             let (pu, pv) = (patches[2 * k], patches[2 * k + 1]);
-            warp_block(lv.tg, lv.w, lv.h, (x0 as f32 + pu, y0 as f32 + pv), (pw, ph), &mut buf);
+            // A still patch reads the target in place.
+            let still = pu == 0.0 && pv == 0.0;
+            if !still {
+                warp_block(lv.tg, lv.w, lv.h, (x0 as f32 + pu, y0 as f32 + pv), (pw, ph), &mut buf);
+            }
             for r in 0..ph {
                 let row = (y0 + r) * lv.w + x0;
-                for c in 0..pw {
-                    let p = row + c;
-                    let d = (buf[r * pw + c] - lv.rf[p]).abs();
-                    let wt = 1.0 / d.max(1.0);
-                    u[p] += wt * pu;
-                    v[p] += wt * pv;
-                    wsum[p] += wt;
+                let warped = if still { &lv.tg[row..row + pw] } else { &buf[r * pw..(r + 1) * pw] };
+                let (ur, vr, wr) = (&mut u[row..row + pw], &mut v[row..row + pw], &mut wsum[row..row + pw]);
+                for ((((u, v), ws), &a), &b) in ur.iter_mut().zip(vr).zip(wr).zip(warped).zip(&lv.rf[row..row + pw]) {
+                    let wt = 1.0 / (a - b).abs().max(1.0);
+                    *u += wt * pu;
+                    *v += wt * pv;
+                    *ws += wt;
                 }
             }
         }

@@ -22,12 +22,16 @@ pub(super) const fn half(n: usize) -> usize {
 /// column of an odd side is repeated.
 pub(super) fn downsample(src: &[f32], w: usize, h: usize, dst: &mut [f32]) {
     let (dw, dh) = (half(w), half(h));
-    for y in 0..dh {
-        let r0 = 2 * y * w;
-        let r1 = (2 * y + 1).min(h - 1) * w;
-        for x in 0..dw {
-            let (c0, c1) = (2 * x, (2 * x + 1).min(w - 1));
-            dst[y * dw + x] = 0.25 * (src[r0 + c0] + src[r0 + c1] + src[r1 + c0] + src[r1 + c1]);
+    for (y, out) in dst[..dw * dh].chunks_exact_mut(dw).enumerate() {
+        let r0 = &src[2 * y * w..][..w];
+        let r1 = &src[(2 * y + 1).min(h - 1) * w..][..w];
+        let pairs = w / 2;
+        for ((o, a), b) in out.iter_mut().zip(r0.chunks_exact(2)).zip(r1.chunks_exact(2)) {
+            *o = 0.25 * ((a[0] + a[1]) + (b[0] + b[1]));
+        }
+        if w % 2 == 1 {
+            let (a, b) = (r0[w - 1], r1[w - 1]);
+            out[pairs] = 0.25 * ((a + a) + (b + b));
         }
     }
 }
@@ -35,15 +39,28 @@ pub(super) fn downsample(src: &[f32], w: usize, h: usize, dst: &mut [f32]) {
 /// Central-difference gradients `(∂x, ∂y)` of `img` (`w × h`), one-sided at the border.
 pub(super) fn gradients(img: &[f32], w: usize, h: usize, gx: &mut [f32], gy: &mut [f32]) {
     for y in 0..h {
-        let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        let sy = if yd - yu == 2 { 0.5 } else { 1.0 };
-        for x in 0..w {
-            let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let sx = if xr - xl == 2 { 0.5 } else { 1.0 };
-            let i = y * w + x;
-            gx[i] = sx * (img[y * w + xr] - img[y * w + xl]);
-            gy[i] = sy * (img[yd * w + x] - img[yu * w + x]);
-        }
+        row_gradients(img, w, h, y, &mut gx[y * w..][..w], &mut gy[y * w..][..w]);
+    }
+}
+
+/// [`gradients`] of row `y` only, into `gx`, `gy` (`w` each).
+#[inline(always)]
+pub(super) fn row_gradients(img: &[f32], w: usize, h: usize, y: usize, gx: &mut [f32], gy: &mut [f32]) {
+    let row = &img[y * w..][..w];
+    let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
+    let sy = if yd - yu == 2 { 0.5 } else { 1.0 };
+    let (up, dn) = (&img[yu * w..][..w], &img[yd * w..][..w]);
+    for ((g, &a), &b) in gy[..w].iter_mut().zip(up).zip(dn) {
+        *g = sy * (b - a);
+    }
+    if w == 1 {
+        gx[0] = 0.0;
+        return;
+    }
+    gx[0] = row[1] - row[0];
+    gx[w - 1] = row[w - 1] - row[w - 2];
+    for ((g, &a), &b) in gx[1..w - 1].iter_mut().zip(&row[..w - 2]).zip(&row[2..]) {
+        *g = 0.5 * (b - a);
     }
 }
 
@@ -71,34 +88,63 @@ pub(super) fn sample(img: &[f32], w: usize, h: usize, x: f32, y: f32) -> f32 {
 /// `out[p] = img(p + (u[p], v[p]))` for every pixel of a `w × h` image (bilinear, clamped to
 /// the border like [`sample`]).
 pub(super) fn warp_field(img: &[f32], w: usize, h: usize, u: &[f32], v: &[f32], out: &mut [f32]) {
-    // Sides ≤ MAX_SIDE: the i32 round trips are exact (and cheaper than usize ↔ f32).
-    let (xmax, ymax) = ((w as i32 - 1) as f32, (h as i32 - 1) as f32);
+    let Some(taps) = Taps::new(img, w, h) else {
+        for (p, o) in out[..w * h].iter_mut().enumerate() {
+            *o = sample(img, w, h, (p % w) as f32 + u[p], (p / w) as f32 + v[p]);
+        }
+        return;
+    };
     for y in 0..h {
         let p0 = y * w;
         let (ur, vr, or) = (&u[p0..p0 + w], &v[p0..p0 + w], &mut out[p0..p0 + w]);
         let yf = y as i32 as f32;
         let mut xf = 0.0f32;
         for ((o, &du), &dv) in or.iter_mut().zip(ur).zip(vr) {
-            let (sx, sy) = (xf + du, yf + dv);
+            *o = taps.at(xf + du, yf + dv);
             xf += 1.0;
-            // Strictly inside the last cell, the four taps exist without clamping; NaN fails
-            // the test and takes the clamped path.
-            *o = if sx >= 0.0 && sy >= 0.0 && sx < xmax && sy < ymax {
-                let (ix, iy) = (sx as i32, sy as i32);
-                let (fx, fy) = (sx - ix as f32, sy - iy as f32);
-                let i = iy as usize * w + ix as usize;
-                match (img.get(i..i + 2), img.get(i + w..i + w + 2)) {
-                    (Some(&[a0, a1]), Some(&[b0, b1])) => {
-                        let a = a0 + fx * (a1 - a0);
-                        let b = b0 + fx * (b1 - b0);
-                        a + fy * (b - a)
-                    }
-                    _ => sample(img, w, h, sx, sy),
-                }
-            } else {
-                sample(img, w, h, sx, sy)
-            };
         }
+    }
+}
+
+/// Branch-free clamped bilinear sampling of an image with both sides ≥ 2 (same values as
+/// [`sample`] up to rounding).
+#[derive(Clone, Copy)]
+pub(super) struct Taps<'a> {
+    img: &'a [f32],
+    w: usize,
+    xmax: f32,
+    ymax: f32,
+    cx: i32,
+    cy: i32,
+}
+
+impl<'a> Taps<'a> {
+    /// `None` if a side is below 2 or `img` is shorter than `w·h`.
+    pub fn new(img: &'a [f32], w: usize, h: usize) -> Option<Taps<'a>> {
+        if w < 2 || h < 2 || w > MAX_SIDE || h > MAX_SIDE || img.len() < w * h {
+            return None;
+        }
+        // Sides ≤ MAX_SIDE: the i32 round trips are exact (and cheaper than usize ↔ f32).
+        let (xmax, ymax) = ((w as i32 - 1) as f32, (h as i32 - 1) as f32);
+        Some(Taps { img: &img[..w * h], w, xmax, ymax, cx: w as i32 - 2, cy: h as i32 - 2 })
+    }
+
+    /// The image at `(x, y)`, clamped to the border.
+    #[inline(always)]
+    pub fn at(&self, x: f32, y: f32) -> f32 {
+        // max/min (not clamp) so a NaN lands on 0. The cell is the last full one at the far
+        // border (fraction 1 there), so all four taps always exist.
+        let sx = x.max(0.0).min(self.xmax);
+        let sy = y.max(0.0).min(self.ymax);
+        let (ix, iy) = ((sx as i32).min(self.cx), (sy as i32).min(self.cy));
+        let (fx, fy) = (sx - ix as f32, sy - iy as f32);
+        let (i, w) = (iy as usize * self.w + ix as usize, self.w);
+        // One bounds check for the four taps.
+        let q = &self.img[i..i + w + 2];
+        let (a0, a1, b0, b1) = (q[0], q[1], q[w], q[w + 1]);
+        let a = a0 + fx * (a1 - a0);
+        let b = b0 + fx * (b1 - b0);
+        a + fy * (b - a)
     }
 }
 
@@ -145,7 +191,8 @@ pub(super) fn warp_block(
 
 /// Doubles a flow field `(su, sv)` of `sw × sh` (in that level's pixels) to `dw × dh`
 /// (`dw ∈ {2·sw − 1, 2·sw}`, same for `dh`): bilinear at pixel centres — each fine pixel mixes
-/// its 2×2 nearest coarse pixels with weights ¾/¼ — and displacements ×2.
+/// its 2×2 nearest coarse pixels with weights ¾/¼ — and displacements ×2. Separable: each fine
+/// row is first interpolated vertically at coarse width, then doubled horizontally.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn upsample_flow(
     su: &[f32],
@@ -157,27 +204,38 @@ pub(super) fn upsample_flow(
     dw: usize,
     dh: usize,
 ) {
-    // Fine index x sits at coarse (x − ½)/2: its two neighbours and the weight of the first.
-    let taps = |x: usize, n: usize| -> (usize, usize, f32) {
-        let i = x / 2;
-        if x.is_multiple_of(2) {
-            (i.saturating_sub(1), i.min(n - 1), 0.25)
-        } else {
-            (i.min(n - 1), (i + 1).min(n - 1), 0.75)
-        }
-    };
-    let mut cols = [(0usize, 0usize, 0.0f32); MAX_SIDE];
-    for (x, c) in cols.iter_mut().enumerate().take(dw) {
-        *c = taps(x, sw);
-    }
+    let mut tmp = [0.0f32; MAX_SIDE];
+    let tmp = &mut tmp[..sw];
     for y in 0..dh {
-        let (r0, r1, wy) = taps(y, sh);
-        let (r0, r1) = (r0 * sw, r1 * sw);
-        let (du, dv) = (&mut du[y * dw..][..dw], &mut dv[y * dw..][..dw]);
-        for ((&(c0, c1, wx), ou), ov) in cols[..dw].iter().zip(du).zip(dv) {
-            let (a, b, c, d) = (wy * wx, wy * (1.0 - wx), (1.0 - wy) * wx, (1.0 - wy) * (1.0 - wx));
-            *ou = 2.0 * (a * su[r0 + c0] + b * su[r0 + c1] + c * su[r1 + c0] + d * su[r1 + c1]);
-            *ov = 2.0 * (a * sv[r0 + c0] + b * sv[r0 + c1] + c * sv[r1 + c0] + d * sv[r1 + c1]);
+        // Fine row y sits at coarse (y − ½)/2: its two neighbour rows and the first's weight.
+        let i = y / 2;
+        let (r0, r1, wy) = if y.is_multiple_of(2) {
+            (i.saturating_sub(1), i.min(sh - 1), 0.25)
+        } else {
+            (i, (i + 1).min(sh - 1), 0.75)
+        };
+        for (src, dst) in [(su, &mut du[y * dw..][..dw]), (sv, &mut dv[y * dw..][..dw])] {
+            let (a, b) = (&src[r0 * sw..][..sw], &src[r1 * sw..][..sw]);
+            for ((t, &a), &b) in tmp.iter_mut().zip(a).zip(b) {
+                *t = 2.0 * (wy * a + (1.0 - wy) * b);
+            }
+            double_row(tmp, dst);
         }
+    }
+}
+
+/// Bilinear doubling of one row (`dst.len() ∈ {2·src.len() − 1, 2·src.len()}`): fine `2i` is
+/// `¼ src[i−1] + ¾ src[i]`, fine `2i + 1` is `¾ src[i] + ¼ src[i+1]`, clamped at the ends.
+fn double_row(src: &[f32], dst: &mut [f32]) {
+    let n = src.len();
+    dst[0] = src[0];
+    if n >= 2 {
+        for (d, s) in dst[1..].chunks_exact_mut(2).zip(src.windows(2)) {
+            d[0] = 0.75 * s[0] + 0.25 * s[1];
+            d[1] = 0.25 * s[0] + 0.75 * s[1];
+        }
+    }
+    if dst.len() == 2 * n {
+        dst[2 * n - 1] = src[n - 1];
     }
 }

@@ -12,7 +12,12 @@
 //!    fits clearly better, zero motion;
 //! 3. densification: per-pixel residual-weighted average of the covering patches' flows;
 //! 4. optional variational refinement of the dense field;
-//! 5. bilinear upsampling from the finest searched level to full resolution.
+//! 5. bilinear upsampling from the finest searched level to full resolution;
+//! 6. optional still-pixel test at full resolution: where zero motion explains
+//!    the frames over a small window as well as the field does, the pixel gets zero motion,
+//!    which removes the halo of motion that patches and smoothing spread from moving parts
+//!    onto a fixed camera's static background. Patches whose frames are (almost) identical
+//!    in place skip the search altogether.
 //!
 //! **Reference frame.** A field is indexed by the pixels of the frame passed as `reference`:
 //! for each pixel p of `reference`, `p + (dx, dy)` is where the point it shows is in `target`
@@ -26,6 +31,7 @@
 mod dis;
 mod image;
 mod refine;
+mod still;
 
 use core::fmt;
 
@@ -39,6 +45,8 @@ use crate::motion;
 pub const MAX_PATCH: usize = 16;
 /// Smallest patch side a configuration may ask for.
 pub const MIN_PATCH: usize = 4;
+/// Largest window side of the still-pixel test.
+pub const MAX_STILL_WINDOW: usize = 15;
 /// Smallest patch grid stride (it bounds the patch table in the scratch buffer).
 pub const MIN_STRIDE: usize = 2;
 
@@ -121,13 +129,21 @@ pub struct FlowConfig {
     /// then drop motion smeared into them from a coarser level or a moving neighbour, while
     /// textureless ones, where zero fits no better, keep the propagated field.
     pub zero_start: bool,
+    /// Side of the window of the full-resolution still-pixel test (odd, `..=MAX_STILL_WINDOW`;
+    /// 0 = off): a pixel where zero motion explains the two frames over the window about as
+    /// well as the estimated field does gets zero motion (ties go to zero).
+    pub still_window: usize,
+    /// A patch whose frames differ, in place, by at most this mean square (grey levels²) is
+    /// still: zero motion without a search (negative = off; `..=1e4`).
+    pub still_ssd: f32,
 }
 
 impl FlowConfig {
-    /// The default, for accuracy: patch search down to full resolution, refinement on every
-    /// level. On `models/flow_compare.py` its end-point error is 0.72–0.74× OpenCV DIS
-    /// "medium"'s on the synthetic scenes and 0.87–1.0× on the simulator's ground truth
-    /// (0.84–0.93× on moving pixels), at 0.45–0.65× its single-thread speed.
+    /// The default, for accuracy and with no assumption about the scene: patch search down to
+    /// full resolution, refinement on every level. On `models/flow_compare.py --sim` (64 and
+    /// 128 px, both directions) its end-point error is 0.87–1.0× OpenCV DIS "medium"'s
+    /// (0.84–0.93× on moving pixels), at 0.4–0.75× its single-thread speed. With
+    /// `still_window: 3` its error on the simulator drops to 0.5–0.6× DIS's.
     pub const DEFAULT: FlowConfig = FlowConfig {
         patch: 8,
         stride: 4,
@@ -140,18 +156,31 @@ impl FlowConfig {
         refine_below: true,
         refine_max_level: MAX_LEVELS,
         zero_start: true,
+        still_window: 0,
+        still_ssd: -1.0,
     };
 
-    /// [`FlowConfig::DEFAULT`] with the patch search stopping at half resolution (the full
-    /// resolution field is the refined, doubled half-resolution one): about twice as fast. On
-    /// `models/flow_compare.py`: 0.96–1.03× DIS "medium"'s error on the synthetic scenes,
-    /// 1.05–1.22× on the simulator's (0.85–0.96× on moving pixels), at 1.0–1.5× its speed.
-    pub const FAST: FlowConfig = FlowConfig { finest_level: 1, ..FlowConfig::DEFAULT };
+    /// The controller's setting (the hosts' and the firmware's previous-motion estimator), for a
+    /// fixed camera: patch search from an 8-pixel coarsest level down to half resolution, no
+    /// refinement, the full-resolution field bilinear from there and then the still-pixel test
+    /// (3×3 window), still patches skipped. On `models/flow_compare.py --sim` (held-out seeds,
+    /// single thread, same run): 0.51–0.58× DIS "medium"'s end-point error at 64 px and
+    /// 0.58–0.67× at 128 px (moving pixels: 0.86–0.96× and 0.92–1.02×), at 3.3–3.8× its speed
+    /// at 64 px and 4.9–5.7× at 128 px (static background lets still patches skip the search;
+    /// on a frame that moves everywhere, as in the criterion bench, about half that).
+    pub const FAST: FlowConfig = FlowConfig {
+        finest_level: 1,
+        coarsest_side: 8,
+        refine_outer: 0,
+        still_window: 3,
+        still_ssd: 1.0,
+        ..FlowConfig::DEFAULT
+    };
 
-    /// Patch search only (no refinement), down to half resolution: the cheapest setting. On
-    /// `models/flow_compare.py`: 2.0–3.5× DIS "medium"'s speed at 1.16–1.38× its error
-    /// (0.82–1.02× on the simulator's moving pixels).
-    pub const ULTRAFAST: FlowConfig = FlowConfig { finest_level: 1, refine_outer: 0, ..FlowConfig::DEFAULT };
+    /// [`FlowConfig::FAST`] with at most 3 Gauss–Newton iterations per patch: the cheapest
+    /// setting: the same error on the simulator's static pixels, 1–2 % more on moving ones, for
+    /// about 10 % fewer instructions.
+    pub const ULTRAFAST: FlowConfig = FlowConfig { iterations: 3, ..FlowConfig::FAST };
 
     fn validate(&self) -> Result<(), Error> {
         let ok = |c: bool, what| if c { Ok(()) } else { Err(Error::Config(what)) };
@@ -161,7 +190,14 @@ impl FlowConfig {
         ok(self.finest_level < MAX_LEVELS, "flow finest_level must be below MAX_LEVELS")?;
         ok(self.coarsest_side >= 1, "flow coarsest_side must be at least 1")?;
         ok(self.refine_outer <= 16 && self.refine_sweeps <= 64, "flow refinement iterations out of range")?;
-        ok((1e-3..=1e4).contains(&self.smoothness), "flow smoothness must be in 1e-3..=1e4")
+        ok((1e-3..=1e4).contains(&self.smoothness), "flow smoothness must be in 1e-3..=1e4")?;
+        let sw = self.still_window;
+        ok(
+            sw == 0 || (sw % 2 == 1 && sw <= MAX_STILL_WINDOW),
+            "flow still_window must be 0 or odd, ..=MAX_STILL_WINDOW",
+        )?;
+        // NaN fails the comparison; −∞ is "off" like any negative value.
+        ok(self.still_ssd <= 1e4, "flow still_ssd must be at most 1e4 (negative = off)")
     }
 }
 
@@ -316,6 +352,7 @@ impl<'a> DenseFlow<'a> {
                 let s = dis::Search {
                     iterations: cfg.iterations,
                     zero_start: cfg.zero_start,
+                    still_ssd: cfg.still_ssd,
                     gx: dis::Grid::new(w, cfg.patch, cfg.stride),
                     gy: dis::Grid::new(h, cfg.patch, cfg.stride),
                 };
@@ -346,6 +383,10 @@ impl<'a> DenseFlow<'a> {
             let (fv_fine, fv_coarse) = fv.split_at_mut(offs[l + 1]);
             let (u, v) = (&mut fu_fine[offs[l]..][..w * h], &mut fv_fine[offs[l]..][..w * h]);
             image::upsample_flow(&fu_coarse[..cw * ch], &fv_coarse[..cw * ch], cw, ch, u, v, w, h);
+        }
+        if cfg.still_window > 0 {
+            let (w, h) = dims[0];
+            still::zero_still(&rp[..n], &tp[..n], w, h, &mut fu[..n], &mut fv[..n], cfg.still_window / 2, work);
         }
         Ok(())
     }

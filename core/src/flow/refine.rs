@@ -12,7 +12,7 @@
 //! `i + off` of the same row and `i` of the rows above and below (`off = (x + y + colour) mod 2`
 //! of the row's first pixel), so a half-sweep over a row streams contiguous slices.
 
-use super::image::warp_field;
+use super::image::{row_gradients, warp_field};
 use crate::config::MAX_SIDE;
 
 /// Charbonnier ε, grey levels.
@@ -66,27 +66,6 @@ impl<'a> Colour<'a> {
         let (u, r) = r.split_at_mut(len);
         let v = &mut r[..len];
         Colour { i11, i12, i22, b1, b2, u, v }
-    }
-}
-
-/// Central-difference gradients of one row (`x` in `0..w`) of `img`, one-sided at the border.
-#[inline(always)]
-fn row_gradients(img: &[f32], w: usize, h: usize, y: usize, gx: &mut [f32], gy: &mut [f32]) {
-    let row = &img[y * w..][..w];
-    let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-    let sy = if yd - yu == 2 { 0.5 } else { 1.0 };
-    let (up, dn) = (&img[yu * w..][..w], &img[yd * w..][..w]);
-    for ((g, &a), &b) in gy[..w].iter_mut().zip(up).zip(dn) {
-        *g = sy * (b - a);
-    }
-    if w == 1 {
-        gx[0] = 0.0;
-        return;
-    }
-    gx[0] = row[1] - row[0];
-    gx[w - 1] = row[w - 1] - row[w - 2];
-    for ((g, &a), &b) in gx[1..w - 1].iter_mut().zip(&row[..w - 2]).zip(&row[2..]) {
-        *g = 0.5 * (b - a);
     }
 }
 

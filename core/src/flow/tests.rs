@@ -215,6 +215,9 @@ fn wrong_lengths_and_configs_are_named_errors() {
         FlowConfig { smoothness: f32::NAN, ..FlowConfig::DEFAULT },
         FlowConfig { smoothness: 1e-30, ..FlowConfig::DEFAULT },
         FlowConfig { refine_outer: 17, ..FlowConfig::DEFAULT },
+        FlowConfig { still_window: 2, ..FlowConfig::DEFAULT },
+        FlowConfig { still_window: MAX_STILL_WINDOW + 2, ..FlowConfig::DEFAULT },
+        FlowConfig { still_ssd: f32::NAN, ..FlowConfig::DEFAULT },
     ];
     for cfg in bad_cfgs {
         assert!(matches!(DenseFlow::new(shape, cfg, &mut scratch), Err(Error::Config(_))), "{cfg:?}");
@@ -359,11 +362,22 @@ fn split_colour_refinement_matches_plain_red_black() {
 /// Patch flows of one search level over `rf`/`tg` (`w × w`) with every patch started at
 /// `init`.
 fn search_level(rf: &[f32], tg: &[f32], w: usize, init: (f32, f32), zero_start: bool) -> Vec<(f32, f32)> {
+    search_level_with(rf, tg, w, init, zero_start, -1.0)
+}
+
+fn search_level_with(
+    rf: &[f32],
+    tg: &[f32],
+    w: usize,
+    init: (f32, f32),
+    zero_start: bool,
+    still_ssd: f32,
+) -> Vec<(f32, f32)> {
     let (mut gx, mut gy) = (vec![0.0; w * w], vec![0.0; w * w]);
     image::gradients(rf, w, w, &mut gx, &mut gy);
     let lv = dis::Level { rf, tg, w, h: w };
     let grid = dis::Grid::new(w, 8, 4);
-    let s = dis::Search { iterations: 6, zero_start, gx: grid, gy: grid };
+    let s = dis::Search { iterations: 6, zero_start, still_ssd, gx: grid, gy: grid };
     let mut patches = vec![f32::NAN; 2 * grid.count * grid.count];
     dis::search(&lv, (&gx, &gy), &s, |_, _| init, &mut patches);
     patches.chunks_exact(2).map(|p| (p[0], p[1])).collect()
@@ -383,4 +397,137 @@ fn zero_start_drops_smeared_motion_only_where_zero_fits_better() {
     let flat = vec![100.0; w * w];
     let kept = search_level(&flat, &flat, w, init, true);
     assert!(kept.iter().all(|&f| f == init), "{kept:?}");
+}
+
+#[test]
+fn still_patches_skip_the_search() {
+    let w = 32;
+    let textured: Vec<f32> = (0..w * w).map(|p| texture((3 * (p % w)) as f32, (3 * (p / w)) as f32, 0)).collect();
+    // Without zero_start, a wrong start survives on a static scene unless the patch is still.
+    let init = (5.0, -4.0);
+    let skipped = search_level_with(&textured, &textured, w, init, false, 0.0);
+    assert!(skipped.iter().all(|&f| f == (0.0, 0.0)), "{skipped:?}");
+    let searched = search_level_with(&textured, &textured, w, init, false, -1.0);
+    assert!(searched.iter().any(|&(u, v)| u.hypot(v) > 1.0), "{searched:?}");
+    // A moving scene is not still: its patches are searched and find the motion.
+    let moved: Vec<f32> = (0..w * w).map(|p| texture((3 * (p % w)) as f32 - 3.0, (3 * (p / w)) as f32, 0)).collect();
+    let found = search_level_with(&textured, &moved, w, (0.0, 0.0), true, 1.0);
+    assert!(found.iter().filter(|&&(u, v)| (u - 1.0).hypot(v) < 0.25).count() > found.len() / 2, "{found:?}");
+}
+
+#[test]
+fn still_test_clears_the_halo_around_a_moving_object_only() {
+    // A textured square moves by (3, 2) px over a static, flat background with a faint
+    // shading: patch search and densification smear the square's motion onto the background.
+    let shape = PROFILE_64;
+    let (tx, ty) = (3.0, 2.0);
+    let in_square = |x: f32, y: f32| (20.0..40.0).contains(&x) && (20.0..40.0).contains(&y);
+    let frame = |dx: f32, dy: f32| {
+        let mut f = vec![0u8; config::frame_len(shape)];
+        for y in 0..shape.height {
+            for x in 0..shape.width {
+                let (sx, sy) = (x as f32 - dx, y as f32 - dy);
+                for c in 0..3 {
+                    let bg = 110.0 + 0.2 * x as f32 + 10.0 * c as f32;
+                    let v = if in_square(sx, sy) { texture(3.0 * sx, 3.0 * sy, c) } else { bg };
+                    f[3 * (y * shape.width + x) + c] = v.round() as u8;
+                }
+            }
+        }
+        f
+    };
+    let (a, b) = (frame(0.0, 0.0), frame(tx, ty));
+    let n = shape.pixels();
+    let with = flow_px_with(shape, FlowConfig::FAST, &a, &b);
+    let without = flow_px_with(shape, FlowConfig { still_window: 0, ..FlowConfig::FAST }, &a, &b);
+    let mag = |f: &[f32], p: usize| f[p].hypot(f[n + p]);
+    // The background ring 2–8 px from where the square is in either frame.
+    let square_near = |x: f32, y: f32, r: f32| {
+        let box_near = |x0: f32, y0: f32| (x0 - r..x0 + 20.0 + r).contains(&x) && (y0 - r..y0 + 20.0 + r).contains(&y);
+        box_near(20.0, 20.0) || box_near(20.0 + tx, 20.0 + ty)
+    };
+    let (mut halo_with, mut halo_without, mut ring_n) = (0.0f32, 0.0f32, 0.0f32);
+    let (mut inside_err, mut inside_n) = (0.0f32, 0.0f32);
+    for p in 0..n {
+        let (x, y) = ((p % shape.width) as f32, (p / shape.width) as f32);
+        if square_near(x, y, 8.0) && !square_near(x, y, 2.0) {
+            halo_with += mag(&with, p);
+            halo_without += mag(&without, p);
+            ring_n += 1.0;
+        }
+        if (24.0..36.0).contains(&x) && (24.0..36.0).contains(&y) {
+            inside_err += (with[p] - tx).hypot(with[n + p] - ty);
+            inside_n += 1.0;
+        }
+    }
+    let (halo_with, halo_without) = (halo_with / ring_n, halo_without / ring_n);
+    eprintln!("halo mean |d| {halo_with} with the test, {halo_without} without; inside EPE {}", inside_err / inside_n);
+    assert!(halo_without > 0.5, "the scene should smear motion without the test: {halo_without}");
+    assert!(halo_with < 0.25 * halo_without, "halo {halo_with} vs {halo_without}");
+    assert!(inside_err / inside_n < 0.3, "moving texture lost: EPE {}", inside_err / inside_n);
+}
+
+#[test]
+fn still_test_keeps_exact_zero_on_identical_frames_and_handles_thin_images() {
+    for (h, w) in [(1, 1), (1, 9), (9, 1), (2, 2), (5, 3), (64, 64)] {
+        let shape = ImageShape { height: h, width: w };
+        let a = render(shape, |x, y| (x, y));
+        let b = render(shape, |x, y| (x - 1.0, y + 0.5));
+        for window in [1, 3, MAX_STILL_WINDOW] {
+            let cfg = FlowConfig { still_window: window, ..FlowConfig::FAST };
+            let same = flow_px_with(shape, cfg, &a, &a);
+            assert!(same.iter().all(|&d| d == 0.0), "{h}x{w} window {window}");
+            let moved = flow_px_with(shape, cfg, &a, &b);
+            assert!(moved.iter().all(|d| d.is_finite()), "{h}x{w} window {window}");
+        }
+    }
+}
+
+#[test]
+fn separable_upsampling_matches_the_bilinear_definition() {
+    // Fine pixel x sits at coarse (x − ½)/2; its value is the clamped bilinear mix, doubled.
+    let reference = |s: &[f32], sw: usize, sh: usize, x: usize, y: usize| {
+        let taps = |x: usize, n: usize| -> (usize, usize, f32) {
+            let i = x / 2;
+            if x.is_multiple_of(2) {
+                (i.saturating_sub(1), i.min(n - 1), 0.25)
+            } else {
+                (i.min(n - 1), (i + 1).min(n - 1), 0.75)
+            }
+        };
+        let ((c0, c1, wx), (r0, r1, wy)) = (taps(x, sw), taps(y, sh));
+        let top = wx * s[r0 * sw + c0] + (1.0 - wx) * s[r0 * sw + c1];
+        let bot = wx * s[r1 * sw + c0] + (1.0 - wx) * s[r1 * sw + c1];
+        2.0 * (wy * top + (1.0 - wy) * bot)
+    };
+    for (sw, sh, dw, dh) in
+        [(1, 1, 1, 2), (1, 1, 2, 1), (3, 2, 5, 4), (4, 3, 8, 5), (16, 16, 32, 32), (64, 19, 128, 37)]
+    {
+        let su: Vec<f32> = (0..sw * sh).map(|p| (p as f32 * 0.37).sin() * 5.0).collect();
+        let sv: Vec<f32> = (0..sw * sh).map(|p| (p as f32 * 0.11).cos() * 3.0).collect();
+        let (mut du, mut dv) = (vec![f32::NAN; dw * dh], vec![f32::NAN; dw * dh]);
+        image::upsample_flow(&su, &sv, sw, sh, &mut du, &mut dv, dw, dh);
+        for y in 0..dh {
+            for x in 0..dw {
+                let (eu, ev) = (reference(&su, sw, sh, x, y), reference(&sv, sw, sh, x, y));
+                let p = y * dw + x;
+                assert!((du[p] - eu).abs() < 1e-4 && (dv[p] - ev).abs() < 1e-4, "{sw}x{sh}→{dw}x{dh} at ({x}, {y})");
+            }
+        }
+    }
+}
+
+#[test]
+fn branch_free_taps_match_clamped_sampling() {
+    for (w, h) in [(2, 2), (5, 3), (64, 64)] {
+        let img: Vec<f32> = (0..w * h).map(|p| texture((p % w) as f32 * 2.0, (p / w) as f32 * 2.0, 1)).collect();
+        let taps = image::Taps::new(&img, w, h).unwrap();
+        let pts = [(-3.0, 0.5), (0.0, 0.0), (0.25, 0.75), ((w - 1) as f32, (h - 1) as f32), (w as f32 + 4.0, -1.0)];
+        for (x, y) in pts.into_iter().chain((0..50).map(|k| (k as f32 * 0.173 - 1.0, k as f32 * 0.091 - 0.5))) {
+            let (a, b) = (taps.at(x, y), image::sample(&img, w, h, x, y));
+            assert!((a - b).abs() < 1e-3, "{w}x{h} at ({x}, {y}): {a} vs {b}");
+        }
+        assert!(taps.at(f32::NAN, f32::NAN).is_finite());
+    }
+    assert!(image::Taps::new(&[1.0], 1, 1).is_none());
 }

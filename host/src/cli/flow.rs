@@ -48,7 +48,8 @@ pub struct Args {
 /// Estimator settings: a preset, then per-field overrides.
 #[derive(clap::Args, Debug)]
 pub struct CfgArgs {
-    /// Preset: `default` (accurate), `fast` or `ultrafast`.
+    /// Preset: `default` (accurate, no still-scene assumption), `fast` (the controller's:
+    /// fixed camera) or `ultrafast`.
     #[arg(long, default_value = "default")]
     pub preset: String,
     /// Patch side, pixels.
@@ -84,6 +85,12 @@ pub struct CfgArgs {
     /// Offer every patch a zero-motion start (true/false).
     #[arg(long)]
     pub zero_start: Option<bool>,
+    /// Window side of the still-pixel test (odd; 0 = off).
+    #[arg(long)]
+    pub still_window: Option<usize>,
+    /// Still-patch SSD per pixel (negative = off).
+    #[arg(long, allow_hyphen_values = true)]
+    pub still_ssd: Option<f32>,
 }
 
 impl CfgArgs {
@@ -106,6 +113,8 @@ impl CfgArgs {
             refine_below: self.refine_below.unwrap_or(d.refine_below),
             refine_max_level: self.refine_max_level.unwrap_or(d.refine_max_level),
             zero_start: self.zero_start.unwrap_or(d.zero_start),
+            still_window: self.still_window.unwrap_or(d.still_window),
+            still_ssd: self.still_ssd.unwrap_or(d.still_ssd),
         })
     }
 }
