@@ -75,7 +75,11 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
         f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode); "
         f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1 in model space, signal scale "
         f"{float(ck.get('signal_scale', ck['args'].get('signal_scale', 1.0))):g})",
-        f"- training: {ck['iter']} iterations, batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast, "
+        f"- training: {ck['iter']} iterations"
+        + (f" (stopped at {ck['iter']} of a {ck['args']['iters']}-iteration cosine schedule)"
+           if ck['iter'] < ck['args'].get('iters', ck['iter']) else "")
+        + (f", started from the weights of `{ck['args']['init']}`" if ck['args'].get('init') else "")
+        + f", batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast, "
         f"~{el / 60:.0f} min wall time in the last run on 2 CPU cores; data `{ck['args']['data']}` "
         "(simulator episodes, host/sim/DATASET.md; held-out seeds 0-4 never trained on)",
     ]
