@@ -127,7 +127,7 @@ def main():
     tk = torch.load(a.teacher, map_location="cpu")
     teacher.load_state_dict({k: v.float() for k, v in tk["model"].items()})
     teacher.eval().requires_grad_(False)
-    S = float(tk.get("args", {}).get("signal_scale", 1.0))
+    S = T.signal_scale(tk)
     print(f"teacher signal scale {S}", flush=True)
     student = N.make_unet(side)
     student.load_state_dict(teacher.state_dict())

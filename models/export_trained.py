@@ -20,6 +20,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 import ltm_contract as C
 import ltm_nets as N
+import ltm_train as T
 import quantize
 from export_probe import export, golden
 
@@ -74,7 +75,7 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
         f"- files: {', '.join(f'`{x}`' for x in files)} (manifest variant `{variant}`)",
         f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode); "
         f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1 in model space, signal scale "
-        f"{float(ck.get('signal_scale', ck['args'].get('signal_scale', 1.0))):g})",
+        f"{T.signal_scale(ck):g})",
         f"- training: {ck['iter']} iterations"
         + (f" (stopped at {ck['iter']} of a {ck['args']['iters']}-iteration cosine schedule)"
            if ck['iter'] < ck['args'].get('iters', ck['iter']) else "")
@@ -115,7 +116,7 @@ def export_system2(a, out, rng, s):
     text = rng.normal(0, 0.05, (1, C.TEXT_TOKENS, C.TEXT_EMBED_DIM)).astype(np.float32)
     args = (torch.from_numpy(sample), torch.from_numpy(t), torch.from_numpy(text))
     name = a.name
-    scale = float(ck.get("signal_scale", ck["args"].get("signal_scale", 1.0)))
+    scale = T.signal_scale(ck)
     p = out / f"{name}.onnx"
     export(m, args, C.UNET_INPUTS, C.UNET_OUTPUT, p)
     files = [p.name]

@@ -16,6 +16,12 @@ def set_lr(opt, lr):
         g["lr"] = lr
 
 
+def signal_scale(ck):
+    """The signal scale a System-2 checkpoint was trained at: the student records it, the
+    teacher's is its `--signal-scale` argument; runs from before the option used 1."""
+    return float(ck.get("signal_scale", ck.get("args", {}).get("signal_scale", 1.0)))
+
+
 def save_checkpoint(out, ck, log):
     """Writes out/ckpt.pt atomically (a crash never leaves a half-written checkpoint) and
     out/log.json."""

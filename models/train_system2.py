@@ -67,8 +67,8 @@ def main():
     start = 0
     log = []
     ck = torch.load(a.resume, map_location="cpu") if a.resume else None
-    if ck and abs(ck["args"].get("signal_scale", 1.0) - a.signal_scale) > 1e-9:
-        raise SystemExit(f"--signal-scale {a.signal_scale} != the resumed run's {ck['args'].get('signal_scale', 1.0)}")
+    if ck and abs(T.signal_scale(ck) - a.signal_scale) > 1e-9:
+        raise SystemExit(f"--signal-scale {a.signal_scale} != the resumed run's {T.signal_scale(ck)}")
     if a.init:
         model.load_state_dict({k: v.float() for k, v in torch.load(a.init, map_location="cpu")["model"].items()})
         print(f"weights from {a.init}", flush=True)

@@ -146,11 +146,11 @@ impl Manifest {
         if e.contract != want {
             bail!("{}: exported for {:?}, the core expects {want:?}", e.name, e.contract);
         }
-        match e.steps {
-            Some(s) if (1..=MAX_DDIM_STEPS).contains(&s) => {}
+        let steps = match e.steps {
+            Some(s) if (1..=MAX_DDIM_STEPS).contains(&s) => s,
             s => bail!("{}: step count {s:?} is not in 1..={MAX_DDIM_STEPS}", e.name),
-        }
-        e.ddim(e.steps.unwrap_or(1))?;
+        };
+        e.ddim(steps)?;
         Ok(e)
     }
 
