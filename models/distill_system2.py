@@ -12,6 +12,14 @@ Run:  models/.venv/bin/python models/distill_system2.py --data models/data/sim64
           --teacher models/runs/system2/ckpt.pt --iters 600
 Resumable (--resume runs/student/ckpt.pt); checkpoints every --ckpt-every iterations with the
 student's 4-step and the teacher's 25-step pixel-motion end-point error (px) on held-out seeds.
+
+`--objective data` fine-tunes a student (`--init` a student checkpoint) on the recorded motion
+itself at its own timesteps instead of on the teacher's trajectory: for a student step at t
+(the first one from pure noise, as at inference) the target is the v that makes the step's x₀
+estimate the true motion, and the loss is the x₀ error. `--moving-weight W` weighs pixels whose
+true motion exceeds 0.5 px by 1 + W (both objectives): ~95 % of pixels are static, and the arm's
+and objects' motion is what System 1 acts on. No teacher calls, so an iteration costs what a
+teacher iteration does.
 """
 import argparse
 import pathlib
@@ -78,11 +86,39 @@ def sample(model, cond, text, steps, prediction, gen, autocast=True, scale=1.0):
     return x / scale
 
 
+def moving_weights(x0, side, weight):
+    """Per-pixel loss weights [B,1,H,W]: 1 + weight where the true motion exceeds 0.5 px."""
+    moving = (x0 * PX_PER_UNIT * side).pow(2).sum(1, keepdim=True).sqrt() > 0.5
+    return 1.0 + weight * moving.float()
+
+
 def epe(pred, tgt, side):
     """(all-pixel, moving-pixel) end-point error in pixels; moving = |target| > 0.5 px."""
     d = ((pred - tgt) * PX_PER_UNIT * side).pow(2).sum(1).sqrt()
     moving = (tgt * PX_PER_UNIT * side).pow(2).sum(1).sqrt() > 0.5
     return float(d.mean()), float(d[moving].mean()) if moving.any() else float("nan")
+
+
+def gripper_motion(pred, tgt, grip, side):
+    """What LTM-H acts on: (EPE over the gripper's pixels, mean cosine between the forecast and
+    the true mean gripper motion over pairs where the gripper moves > 0.5 px, fraction of those
+    pairs whose forecast mean gripper motion is under 0.25 px), in pixels."""
+    px = PX_PER_UNIT * side
+    d = ((pred - tgt) * px).pow(2).sum(1).sqrt()
+    e = float(d[grip].mean()) if grip.any() else float("nan")
+    cos, still = [], []
+    for b in range(pred.shape[0]):
+        m = grip[b]
+        if m.sum() == 0:
+            continue
+        mt = (tgt[b][:, m] * px).mean(1)
+        if mt.norm() <= 0.5:
+            continue
+        mp = (pred[b][:, m] * px).mean(1)
+        cos.append(float(torch.dot(mp, mt) / (mp.norm() * mt.norm() + 1e-9)))
+        still.append(float(mp.norm() < 0.25))
+    nan = float("nan")
+    return e, (sum(cos) / len(cos) if cos else nan), (sum(still) / len(still) if still else nan)
 
 
 @torch.no_grad()
@@ -111,6 +147,10 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ckpt-every", type=int, default=100)
     ap.add_argument("--resume", default=None)
+    ap.add_argument("--init", default=None, help="student checkpoint whose weights start a new run (fresh optimiser)")
+    ap.add_argument("--objective", default="teacher", choices=["teacher", "data"],
+                    help="teacher: land where the teacher's sub-steps land; data: x0 = the recorded motion")
+    ap.add_argument("--moving-weight", type=float, default=0.0, help="extra loss weight on moving pixels")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--val", type=int, default=48, help="held-out pairs for the EPE check")
     a = ap.parse_args()
@@ -131,6 +171,12 @@ def main():
     print(f"teacher signal scale {S}", flush=True)
     student = N.make_unet(side)
     student.load_state_dict(teacher.state_dict())
+    if a.init:
+        ik = torch.load(a.init, map_location="cpu")
+        if ik.get("prediction") != "v_prediction" or ik.get("steps") != a.steps or abs(T.signal_scale(ik) - S) > 1e-9:
+            raise SystemExit(f"--init {a.init}: not a {a.steps}-step v-prediction student at signal scale {S}")
+        student.load_state_dict({k: v.float() for k, v in ik["model"].items()})
+        print(f"student weights from {a.init}", flush=True)
     opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
     start, log = 0, []
     if a.resume:
@@ -178,15 +224,22 @@ def main():
         # the first student step starts from pure noise at inference; train it on that
         first = (n == 0).view(-1, 1, 1, 1)
         xt = torch.where(first, eps, at.sqrt() * x0 + (1 - at).sqrt() * eps)
-        xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps, S)
-        apv = a_of(tp)
-        c = ((1 - apv) / (1 - at)).sqrt()
-        x0_tgt = torch.where(tp.view(-1, 1, 1, 1) < 0, xtp, (xtp - c * xt) / (apv.sqrt() - c * at.sqrt()))
-        eps_tgt = (xt - at.sqrt() * x0_tgt) / (1 - at).sqrt()
-        v_tgt = at.sqrt() * eps_tgt - (1 - at).sqrt() * x0_tgt
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            v = call(student, xt, cond, t, text)
-        loss = torch.nn.functional.mse_loss(v, v_tgt)
+        w = moving_weights(x0, side, a.moving_weight)
+        if a.objective == "teacher":
+            xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps, S)
+            apv = a_of(tp)
+            c = ((1 - apv) / (1 - at)).sqrt()
+            x0_tgt = torch.where(tp.view(-1, 1, 1, 1) < 0, xtp, (xtp - c * xt) / (apv.sqrt() - c * at.sqrt()))
+            eps_tgt = (xt - at.sqrt() * x0_tgt) / (1 - at).sqrt()
+            v_tgt = at.sqrt() * eps_tgt - (1 - at).sqrt() * x0_tgt
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                v = call(student, xt, cond, t, text)
+            loss = (w * (v - v_tgt).pow(2)).mean()
+        else:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                v = call(student, xt, cond, t, text)
+            x0_hat = at.sqrt() * xt - (1 - at).sqrt() * v  # the step's x0 estimate (v-prediction)
+            loss = (w * (x0_hat - x0).pow(2)).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)

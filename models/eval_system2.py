@@ -4,8 +4,10 @@ run through onnxruntime with the core's DDIM sampler (leading spacing, clip 1, Î
 
 Run:  models/.venv/bin/python models/eval_system2.py --data models/data/sim64 --pairs 96 \\
           --model teacher:25 --model teacher:4 --model student:4 --model student-int8w:4
-A model spec is NAME:STEPS with NAME a manifest variant (models/trained/manifest.json) or a path
-to an .onnx file; the manifest gives the prediction type. Prints a Markdown table and writes
+A model spec is NAME:STEPS with NAME a manifest variant (models/trained/manifest.json), a path
+to an .onnx file (the manifest gives the prediction type), or a training checkpoint (.pt, run
+with torch in bf16 as the training scripts validate; prediction and signal scale from the
+checkpoint). Prints a Markdown table and writes
 JSON next to the manifest (--json).
 """
 import argparse
@@ -19,7 +21,10 @@ import torch
 
 import ltm_contract as C
 import ltm_data
-from distill_system2 import ddim_step, epe, leading
+from distill_system2 import ddim_step, epe, gripper_motion, leading
+from distill_system2 import sample as torch_sample
+import ltm_nets as N
+import ltm_train as T
 
 TRAINED = pathlib.Path(__file__).parent / "trained"
 
@@ -60,13 +65,33 @@ def main():
     torch.set_num_threads(a.threads)
     data = ltm_data.System2Pairs(a.data, seed=0)
     side = data.size
-    rgb, prev, tgt, text = data.batch(a.pairs, np.random.default_rng(2024), train=False, corrupt=False)
+    rgb, prev, tgt, text, grip = data.batch(a.pairs, np.random.default_rng(2024), train=False, corrupt=False,
+                                            with_gripper=True)
     cond = torch.cat([rgb, prev], 1)
     manifest = json.loads((TRAINED / "manifest.json").read_text())
-    rows = [{"model": "zero motion", "steps": 0, "epe_px": epe(torch.zeros_like(tgt), tgt, side)[0],
-             "epe_moving_px": epe(torch.zeros_like(tgt), tgt, side)[1], "ms_per_step": 0.0}]
+    def metrics(x):
+        e_all, e_mov = epe(x, tgt, side)
+        g_epe, g_cos, g_still = gripper_motion(x, tgt, grip, side)
+        return {"epe_px": e_all, "epe_moving_px": e_mov, "epe_gripper_px": g_epe, "gripper_cos": g_cos,
+                "gripper_still": g_still}
+
+    rows = [{"model": "zero motion", "steps": 0, **metrics(torch.zeros_like(tgt)), "ms_per_step": 0.0}]
     for spec in a.model:
         name, steps = spec.rsplit(":", 1)
+        if name.endswith(".pt"):
+            ck = torch.load(name, map_location="cpu")
+            unet = N.make_unet(side)
+            unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+            unet.eval()
+            pred, scale = ck.get("prediction", "epsilon"), T.signal_scale(ck)
+            t0 = time.time()
+            c = torch.cat([cond[:, :3], cond[:, 3:] * scale], 1)
+            x = torch_sample(unet, c, text, int(steps), pred, torch.Generator().manual_seed(11), scale=scale)
+            ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
+            rows.append({"model": name, "steps": int(steps), "prediction": pred, "signal_scale": scale, **metrics(x),
+                         "ms_per_step": ms, "iter": ck.get("iter")})
+            print(rows[-1], flush=True)
+            continue
         entry = next((e for e in manifest["models"] if e["role"] == "system2" and e["variant"] == name), None)
         path = TRAINED / entry["file"] if entry else pathlib.Path(name)
         pred = entry["prediction"] if entry else ("v_prediction" if "student" in name else "epsilon")
@@ -76,15 +101,17 @@ def main():
         c = torch.cat([cond[:, :3], cond[:, 3:] * scale], 1)
         x = sample(sess, c, text, int(steps), pred, seed=11, scale=scale)
         ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
-        e_all, e_mov = epe(x, tgt, side)
-        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "signal_scale": scale, "epe_px": e_all,
-                     "epe_moving_px": e_mov, "ms_per_step": ms, "bytes": path.stat().st_size})
+        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "signal_scale": scale,
+                     **metrics(x), "ms_per_step": ms, "bytes": path.stat().st_size})
         print(rows[-1], flush=True)
     print(f"\n{a.pairs} held-out pairs (seeds 0-4, every task x camera), {side} px, onnxruntime {a.threads} thread(s)\n")
-    print("| model | DDIM steps | EPE all px | EPE moving px | ORT ms/step |")
-    print("|---|---|---|---|---|")
+    print("EPE: end-point error; gripper: its pixels (hand + fingers); cos: mean forecast vs true gripper motion, "
+          "pairs where it moves > 0.5 px; still: share of those where the forecast gripper moves < 0.25 px\n")
+    print("| model | DDIM steps | EPE all px | EPE moving px | EPE gripper px | gripper cos | gripper still | ORT ms/step |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['model']} | {r['steps']} | {r['epe_px']:.3f} | {r['epe_moving_px']:.3f} | {r['ms_per_step']:.1f} |")
+        print(f"| {r['model']} | {r['steps']} | {r['epe_px']:.3f} | {r['epe_moving_px']:.3f} | {r['epe_gripper_px']:.3f} "
+              f"| {r['gripper_cos']:.2f} | {r['gripper_still']:.2f} | {r['ms_per_step']:.1f} |")
     if a.json:
         pathlib.Path(a.json).write_text(json.dumps({"pairs": a.pairs, "rows": rows}, indent=1) + "\n")
 

@@ -94,10 +94,20 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
                      f"--threads {ta['threads']}` (resumable: `--resume OUT/ckpt.pt`)")
     else:
         ta = ck["args"]
-        lines.append(f"- distilled from the teacher by `models/distill_system2.py` ({ta['steps']} student steps, "
-                     f"{ta['teacher_substeps']} teacher DDIM steps per student step, v-prediction)")
+        if ta.get("objective", "teacher") == "data":
+            lines.append(f"- a {ta['steps']}-step v-prediction student (distilled from the teacher by "
+                         f"`models/distill_system2.py`), then fine-tuned on the recorded motion at its own "
+                         f"{ta['steps']} timesteps (`--objective data`: x₀ error, the first step from pure noise; "
+                         f"moving pixels weighted {1 + ta.get('moving_weight', 0):g}×) from `{ta['init']}`")
+        else:
+            lines.append(f"- distilled from the teacher by `models/distill_system2.py` ({ta['steps']} student steps, "
+                         f"{ta['teacher_substeps']} teacher DDIM steps per student step, v-prediction"
+                         + (f", moving pixels weighted {1 + ta['moving_weight']:g}×" if ta.get("moving_weight") else "")
+                         + ")")
+        extra = "".join(f" --{k.replace('_', '-')} {ta[k]}" for k in ("init", "objective", "moving_weight", "batch", "lr")
+                        if ta.get(k) is not None and (k != "objective" or ta[k] != "teacher"))
         lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data {ta['data']} "
-                     f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}`")
+                     f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}{extra}`")
     metrics = OUT / "metrics_system2.md"
     if metrics.exists():
         lines += ["", "## Pixel-motion error (all System-2 models)", "", metrics.read_text().strip()]

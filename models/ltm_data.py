@@ -33,6 +33,15 @@ class Episode:
             raise ValueError(f"{d}: motion_range {self.meta['motion_range']} != contract {C.MOTION_RANGE}")
 
 
+GRIPPER_BODIES = ("hand", "finger_left", "finger_right")  # host/sim/src/ltm_h.rs GRIPPER_BODIES
+
+
+def gripper_mask(e, t):
+    """[H,W] bool: pixels of the gripper in frame t of episode e."""
+    ids = [i for i, n in enumerate(e.meta["body_names"]) if n in GRIPPER_BODIES]
+    return np.isin(np.load(e.dir / "seg.npy", mmap_mode="r")[t], ids)
+
+
 class System2Pairs:
     def __init__(self, root, hold_out=5, seed=0, max_episodes=None):
         import text_encoder
@@ -94,11 +103,15 @@ class System2Pairs:
         text = torch.from_numpy(np.stack(text)).unsqueeze(1)
         return rgb, prev, tgt, text
 
-    def batch(self, n, rng, train=True, corrupt=True):
+    def batch(self, n, rng, train=True, corrupt=True, with_gripper=False):
+        """(rgb, prev, target, text) of n random pairs; with_gripper adds a [n,H,W] bool mask of
+        the gripper's pixels (hand and fingers, from the episode's segmentation)."""
         idx = self.index["train" if train else "val"]
         eps = self.train if train else self.val
         pairs = [idx[i] for i in rng.integers(len(idx), size=n)]
         rgb, prev, tgt, text = self._gather(pairs, rng, eps)
+        if with_gripper:
+            return rgb, prev, tgt, text, torch.from_numpy(np.stack([gripper_mask(eps[ei], t) for ei, t in pairs]))
         if corrupt:
             # previous motion corrupted with 50 % chance by a random amount of Gaussian noise
             m = torch.from_numpy(rng.random(n) < 0.5).view(-1, 1, 1, 1)
