@@ -16,9 +16,13 @@ ZERO_MOTION_PX = 0.05  # mean |motion| below this (pixels) counts as "no motion"
 
 
 def episodes(root):
-    """Every complete episode directory (one with meta.json) under root."""
-    root = pathlib.Path(root)
-    return sorted(p.parent for p in root.glob("*/*/*/meta.json") if not p.parent.name.startswith("."))
+    """Every complete episode directory (one with meta.json) under root; several roots may be
+    given separated by commas (e.g. the expert's dataset and a relabelled one)."""
+    out = []
+    for r in str(root).split(","):
+        r = pathlib.Path(r)
+        out += sorted(p.parent for p in r.glob("*/*/*/meta.json") if not p.parent.name.startswith("."))
+    return out
 
 
 class Episode:
@@ -29,6 +33,9 @@ class Episode:
         self.flow = np.load(self.dir / "flow.npy").astype(np.float16)  # [T,2,H,W] encoded
         self.flow_prev = np.load(self.dir / "flow_prev.npy").astype(np.float16)
         self.actions = np.load(self.dir / "actions.npy")  # [N,4]
+        # `host sim record --policy P`: another policy acted and the expert relabelled it;
+        # flow.npy is then the expert's motion from each visited state
+        self.relabelled = self.meta.get("relabelled_from")
         if abs(self.meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
             raise ValueError(f"{d}: motion_range {self.meta['motion_range']} != contract {C.MOTION_RANGE}")
 
@@ -55,8 +62,8 @@ class System2Pairs:
         sentences = set()
         for d in eps:
             e = Episode(d)
-            if not e.meta.get("success", False):
-                continue
+            if not (e.meta.get("success", False) or e.relabelled):
+                continue  # a failed expert episode; a relabelled one carries the expert's labels either way
             (self.val if e.meta["seed"] < hold_out else self.train).append(e)
             sentences.update(e.meta["instructions"])
         if not self.train:

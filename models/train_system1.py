@@ -25,7 +25,9 @@ class ActionPairs:
         self.train, self.val = [], []
         for d in ltm_data.episodes(root):
             e = ltm_data.Episode(d)
-            if e.meta.get("success", False):
+            # relabelled episodes are left out: their forecast (the expert's motion from x_i) and
+            # the later frames x_(i+j) (where the acting policy went) need not agree
+            if e.meta.get("success", False) and not e.relabelled:
                 (self.val if e.meta["seed"] < hold_out else self.train).append(e)
         if not self.train:
             raise SystemExit(f"no successful episodes under {root}")

@@ -25,6 +25,7 @@ use ltm_core::system1::LearnedSystem1;
 use ltm_core::system2::{System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 use ltm_sim::gtflow::{Pose, pixel_motion};
+use ltm_sim::relabel::expert_motion;
 use ltm_sim::render::{camera_id, camera_of};
 use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task, arm};
 
@@ -348,7 +349,6 @@ impl Factory {
         Ok(LtmPolicy {
             factory: self,
             ctl: Some(ctl),
-            task,
             camera,
             seed,
             started: false,
@@ -357,7 +357,6 @@ impl Factory {
             record: false,
             instruction: None,
             shadow: self.oracle.then(|| ltm_sim::Expert::new(task)),
-            taken: vec![],
             forecasts: vec![],
             stats: PolicyStats::default(),
         })
@@ -382,7 +381,6 @@ pub fn safety() -> Safety {
 pub struct LtmPolicy<'f> {
     factory: &'f Factory,
     ctl: Option<&'static mut Ctl>,
-    task: Task,
     camera: &'static str,
     seed: u64,
     started: bool,
@@ -391,10 +389,9 @@ pub struct LtmPolicy<'f> {
     past: Option<(Frame, Vec<Pose>)>,
     record: bool,
     instruction: Option<String>,
-    /// `--model oracle`: the expert run alongside on the real episode (its actions unused)...
+    /// `--model oracle`: the expert run alongside on the real episode (its actions unused; its
+    /// look-ahead runs on a fork of the physics).
     shadow: Option<ltm_sim::Expert>,
-    /// ...and the actions taken so far, to replay the episode into a copy and look ahead.
-    taken: Vec<[f32; 4]>,
     /// `(control step, encoded forecast)` of every System-2 call, when recording.
     pub forecasts: Vec<(usize, Vec<f16>)>,
     stats: PolicyStats,
@@ -468,21 +465,20 @@ impl Policy for LtmPolicy<'_> {
             _ => None,
         };
         if let Some(sh) = &mut self.shadow {
-            sh.act(env)?; // advances the expert's phase with the real episode
             if ctl.forecast_due() {
-                let flow = oracle_motion(self.task, self.seed, &self.taken, sh, self.factory.args.k, &cam, frame, env)?;
+                // the look-ahead starts from the shadow before it sees this state (its first
+                // action is the one it takes below)
+                let flow = encoded_f16(&expert_motion(env, sh, self.factory.args.k, &cam, frame)?);
                 if let Sys2Kind::Oracle(_, f) = &mut ctl.system2_mut().kind {
                     *f = flow;
                 }
             }
+            sh.act(env)?; // advances the expert's phase with the real episode
         }
         let step = env.steps();
         let d = ctl.step(&obs, gt_prev.as_deref());
         self.stats.system2_ms.extend(ctl.system2_mut().last_ms.take());
         self.stats.system1_ms.extend(ctl.system1_mut().last_ms.take());
-        if self.shadow.is_some() {
-            self.taken.push(d.action);
-        }
         if d.forecast {
             if self.factory.args.prev_flow == PrevFlow::Gt {
                 self.past = Some((frame.clone(), env.body_poses()));
@@ -504,38 +500,6 @@ impl Policy for LtmPolicy<'_> {
     fn stats(&self) -> Option<PolicyStats> {
         Some(self.stats.clone())
     }
-}
-
-/// The exact motion y(i, i+k) of the scripted expert's next `k` steps from the current state:
-/// the episode is replayed into a fresh copy (physics is deterministic), a copy of the shadow
-/// expert acts on it, and the body poses after `k` steps give the motion of every pixel.
-#[allow(clippy::too_many_arguments)]
-fn oracle_motion(
-    task: Task,
-    seed: u64,
-    taken: &[[f32; 4]],
-    shadow: &ltm_sim::Expert,
-    k: usize,
-    cam: &Camera,
-    frame: &Frame,
-    env: &Env,
-) -> Result<Vec<f16>> {
-    let mut copy = Env::new(task, seed)?;
-    for a in taken {
-        copy.step(*a);
-    }
-    if copy.state_hash() != env.state_hash() {
-        bail!("oracle: replaying the episode did not reproduce its state");
-    }
-    let mut ex = shadow.clone();
-    for _ in 0..k {
-        if copy.status().is_done() {
-            break;
-        }
-        let a = ex.act(&copy)?;
-        copy.step(a);
-    }
-    Ok(encoded_f16(&pixel_motion(cam, frame, &env.body_poses(), cam, frame, &copy.body_poses())?))
 }
 
 /// A simulator motion field in the core's encoding, as the controller stores it.

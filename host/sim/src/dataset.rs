@@ -15,10 +15,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
 use crate::env::{CONTROL_DT, Status};
+use crate::episode::Policy;
 use crate::episode::{Recording, View, play};
 use crate::expert::Expert;
 use crate::gtflow::{Motion, pixel_motion};
 use crate::npy;
+use crate::relabel::{Labels, Relabel};
 use crate::render::Renderer;
 use crate::tasks::Task;
 
@@ -118,6 +120,11 @@ pub struct EpisodeMeta {
     pub motion_range: f32,
     /// Hash of the final physics state (determinism check), hex.
     pub final_state_hash: String,
+    /// `None`: the scripted expert acted and `flow.npy` is the recorded motion. Otherwise the
+    /// policy that acted (e.g. `ltm-h student`), and `flow.npy` holds the *expert's* motion
+    /// from each frame's state, `expert_actions.npy` its actions ([`crate::relabel`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relabelled_from: Option<String>,
 }
 
 /// An episode read back from disk.
@@ -169,6 +176,38 @@ fn status_parts(s: &Status) -> (&'static str, Option<String>) {
 
 /// Writes a recording as an episode directory `dir` (which must not exist yet).
 pub fn write_episode(dir: &Path, rec: &Recording, frame_stride: usize, k_steps: usize) -> Result<EpisodeMeta> {
+    write_episode_labelled(dir, rec, frame_stride, k_steps, None)
+}
+
+/// The expert motion of every frame of a relabelled recording: the label taken at the frame's
+/// step, or zero motion for a final frame the policy was not asked to act on.
+fn labelled_targets(rec: &Recording, labels: &Labels) -> Result<Vec<Motion>> {
+    let cam = rec.camera.as_ref().context("the recording has no camera")?;
+    let last = rec.frames.len().saturating_sub(1);
+    (0..rec.frames.len())
+        .map(|i| {
+            let step = rec.frame_steps[i];
+            match labels.targets.iter().find(|(s, _)| *s == step) {
+                Some((_, m)) => Ok(m.clone()),
+                None if i == last => {
+                    let (f, p) = (&rec.frames[i], &rec.poses[i]);
+                    pixel_motion(cam, f, p, cam, f, p)
+                }
+                None => bail!("no expert label for the frame at step {step}"),
+            }
+        })
+        .collect()
+}
+
+/// [`write_episode`] for a recording of another policy relabelled by the expert
+/// ([`crate::relabel`]; `labels` with `acted` naming the policy), or of the expert itself (`None`).
+pub fn write_episode_labelled(
+    dir: &Path,
+    rec: &Recording,
+    frame_stride: usize,
+    k_steps: usize,
+    labels: Option<(&str, &Labels)>,
+) -> Result<EpisodeMeta> {
     let cam = rec.camera.as_ref().context("the recording has no camera")?;
     let t = rec.frames.len();
     if t == 0 {
@@ -188,7 +227,16 @@ pub fn write_episode(dir: &Path, rec: &Recording, frame_stride: usize, k_steps: 
     npy::write(dir.join("depth.npy"), &[t, h, w], &depth)?;
     let seg: Vec<i32> = rec.frames.iter().flat_map(|f| f.seg.iter().copied()).collect();
     npy::write(dir.join("seg.npy"), &[t, h, w], &seg)?;
-    let (next, prev) = motions(rec, k_frames)?;
+    let (mut next, prev) = motions(rec, k_frames)?;
+    if let Some((_, l)) = labels {
+        next = labelled_targets(rec, l)?;
+        let n = rec.actions.len();
+        if l.expert_actions.len() < n {
+            bail!("{} expert actions for {n} control steps", l.expert_actions.len());
+        }
+        let ea: Vec<f32> = l.expert_actions[..n].iter().flatten().copied().collect();
+        npy::write(dir.join("expert_actions.npy"), &[n, 4], &ea)?;
+    }
     let enc = |ms: &[Motion]| ms.iter().flat_map(|m| m.encoded()).collect::<Vec<f32>>();
     npy::write(dir.join("flow.npy"), &[t, 2, h, w], &enc(&next))?;
     let vis: Vec<u8> = next.iter().flat_map(|m| m.visible.iter().copied()).collect();
@@ -228,6 +276,7 @@ pub fn write_episode(dir: &Path, rec: &Recording, frame_stride: usize, k_steps: 
         body_names: rec.body_names.clone(),
         motion_range: MOTION_RANGE,
         final_state_hash: format!("{:016x}", rec.final_state_hash),
+        relabelled_from: labels.map(|(who, _)| who.to_owned()),
     };
     let json = serde_json::to_string_pretty(&meta)?;
     fs::write(dir.join("meta.json"), json).with_context(|| format!("writing {}/meta.json", dir.display()))?;
@@ -335,8 +384,44 @@ pub fn episode_rel(task: Task, camera: &str, seed: u64) -> String {
     format!("{}/{camera}/{seed:05}", task.name())
 }
 
+/// Builds the acting policy of one episode: `(task, camera, seed)`.
+pub type MakePolicy<'a, 'p> = &'a mut dyn FnMut(Task, &'static str, u64) -> Result<Box<dyn Policy + 'p>>;
+
+/// Who acts in a [`record_with`] run.
+pub enum Actor<'a, 'p> {
+    /// The scripted expert (the default dataset).
+    Expert,
+    /// Another policy, relabelled by the expert ([`crate::relabel`]): `name` goes to
+    /// `meta.json`'s `relabelled_from`. Every episode is written, solved or not (the labels
+    /// are the expert's either way).
+    Relabelled {
+        /// What acts, e.g. `ltm-h student`.
+        name: &'a str,
+        /// Builds the policy of one episode.
+        make: MakePolicy<'a, 'p>,
+    },
+}
+
 /// Records the dataset of `cfg` with the scripted experts, resuming what is already there.
-pub fn record(cfg: &RecordConfig, mut progress: impl FnMut(&Progress<'_>)) -> Result<DatasetIndex> {
+pub fn record(cfg: &RecordConfig, progress: impl FnMut(&Progress<'_>)) -> Result<DatasetIndex> {
+    record_with(cfg, Actor::Expert, progress)
+}
+
+impl core::fmt::Debug for Actor<'_, '_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Actor::Expert => f.write_str("Expert"),
+            Actor::Relabelled { name, .. } => f.debug_struct("Relabelled").field("name", name).finish(),
+        }
+    }
+}
+
+/// [`record`] with another actor: the expert, or a policy the expert relabels.
+pub fn record_with(
+    cfg: &RecordConfig,
+    mut actor: Actor<'_, '_>,
+    mut progress: impl FnMut(&Progress<'_>),
+) -> Result<DatasetIndex> {
     if cfg.frame_stride == 0 || cfg.k_steps == 0 || !cfg.k_steps.is_multiple_of(cfg.frame_stride) {
         bail!("--k ({}) must be a positive multiple of --frame-stride ({})", cfg.k_steps, cfg.frame_stride);
     }
@@ -366,11 +451,21 @@ pub fn record(cfg: &RecordConfig, mut progress: impl FnMut(&Progress<'_>)) -> Re
                     }
                     let r = renderer.as_mut().context("renderer")?;
                     let view = View { renderer: r, camera, record_every: Some(cfg.frame_stride) };
-                    let rec = play(task, seed, &mut Expert::new(task), Some(view))
-                        .with_context(|| format!("playing {rel}"))?;
-                    if rec.status == Status::Success || cfg.keep_failures {
+                    let (rec, labels) = match &mut actor {
+                        Actor::Expert => (play(task, seed, &mut Expert::new(task), Some(view)), None),
+                        Actor::Relabelled { name, make } => {
+                            let inner =
+                                make(task, camera, seed).with_context(|| format!("building the policy of {rel}"))?;
+                            let mut r = Relabel::new(inner, task, camera, cfg.frame_stride, cfg.k_steps);
+                            let rec = play(task, seed, &mut r, Some(view));
+                            (rec, Some((*name, r.labels)))
+                        }
+                    };
+                    let rec = rec.with_context(|| format!("playing {rel}"))?;
+                    if rec.status == Status::Success || cfg.keep_failures || labels.is_some() {
                         let part = tmp.join(rel.replace('/', "__"));
-                        write_episode(&part, &rec, cfg.frame_stride, cfg.k_steps)
+                        let labels = labels.as_ref().map(|(n, l)| (*n, l));
+                        write_episode_labelled(&part, &rec, cfg.frame_stride, cfg.k_steps, labels)
                             .with_context(|| format!("writing {rel}"))?;
                         if let Some(parent) = dir.parent() {
                             fs::create_dir_all(parent)?;

@@ -68,7 +68,7 @@ pub(crate) fn init_mujoco() {
 }
 
 /// Per-name lookup tables of the model.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Names {
     bodies: HashMap<String, usize>,
     geoms: HashMap<String, usize>,
@@ -98,8 +98,9 @@ fn lookup(map: &HashMap<String, usize>, kind: &str, name: &str) -> Result<usize>
 const ARM_JOINTS: [&str; 5] = ["yaw", "shoulder", "elbow", "wrist_pitch", "wrist_roll"];
 const FINGERS: [&str; 2] = ["finger_left", "finger_right"];
 
-/// A running episode.
-#[derive(Debug)]
+/// A running episode. `clone` forks it: the copy holds the whole physics state and continues
+/// bit-identically under the same actions (used to look ahead, e.g. the expert's next k steps).
+#[derive(Debug, Clone)]
 pub struct Env {
     task: Task,
     seed: u64,

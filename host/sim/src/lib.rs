@@ -6,7 +6,8 @@
 //! [`episode`] (playing a policy, recording a camera). Beside them: [`egl`] + [`render`]
 //! (headless MuJoCo rendering: RGB, depth, segmentation), [`camera`] (intrinsics,
 //! extrinsics), [`gtflow`] (exact ground-truth pixel motion), [`dataset`] + [`npy`] (the
-//! on-disk dataset, see `DATASET.md`), [`ltm_h`] (the core's hand-crafted System 1 configured
+//! on-disk dataset, see `DATASET.md`; [`relabel`]: the expert's labels for another policy's
+//! episodes), [`ltm_h`] (the core's hand-crafted System 1 configured
 //! for this scene).
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
@@ -21,6 +22,7 @@ pub mod expert;
 pub mod gtflow;
 pub mod ltm_h;
 pub mod npy;
+pub mod relabel;
 pub mod render;
 pub mod scene;
 pub mod tasks;

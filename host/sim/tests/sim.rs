@@ -8,6 +8,7 @@ use ltm_core::motion;
 use ltm_sim::dataset::{self, RecordConfig};
 use ltm_sim::episode::{View, play};
 use ltm_sim::gtflow::{pixel_motion, warp_back};
+use ltm_sim::relabel::Relabel;
 use ltm_sim::render::{camera_id, camera_index, parse_cameras};
 use ltm_sim::{ALL_TASKS, CAMERAS, Env, Expert, Renderer, Status, Task};
 
@@ -262,4 +263,99 @@ fn eval_report_does_not_depend_on_the_thread_count() {
     let json: serde_json::Value = serde_json::from_str(&one.to_json().unwrap()).unwrap();
     assert_eq!(json["format"], "ltm-sim-eval/1");
     assert_eq!(json["cells"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn a_forked_env_continues_bit_identically() {
+    let mut a = Env::new(Task::Push, 1).unwrap();
+    let mut ex = Expert::new(Task::Push);
+    for _ in 0..30 {
+        let act = ex.act(&a).unwrap();
+        a.step(act);
+    }
+    let mut b = a.clone();
+    assert_eq!(a.state_hash(), b.state_hash());
+    let mut ex_b = ex.clone();
+    for _ in 0..40 {
+        let (x, y) = (ex.act(&a).unwrap(), ex_b.act(&b).unwrap());
+        assert_eq!(x, y);
+        a.step(x);
+        b.step(y);
+    }
+    assert_eq!(a.state_hash(), b.state_hash());
+    assert_eq!(a.steps(), b.steps());
+    // the fork is independent: stepping it leaves the original where it was
+    let before = a.state_hash();
+    b.step([1.0, 0.0, 0.0, 1.0]);
+    assert_eq!(a.state_hash(), before);
+    assert_ne!(b.state_hash(), before);
+}
+
+/// Acts without moving: the expert's labels must still say where to go.
+struct Hold;
+impl ltm_sim::Policy for Hold {
+    fn act(&mut self, _: &Env, _: Option<&ltm_sim::Frame>) -> anyhow::Result<[f32; 4]> {
+        Ok([0.0, 0.0, 0.0, -1.0])
+    }
+}
+
+#[test]
+fn relabelling_the_experts_own_episode_gives_back_its_motion_and_actions() {
+    let task = Task::ButtonTop;
+    let env = Env::new(task, 2).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let view = View { renderer: &mut r, camera: "top", record_every: Some(5) };
+    let rec = play(task, 2, &mut Expert::new(task), Some(view)).unwrap();
+    let mut rl = Relabel::new(Box::new(Expert::new(task)), task, "top", 5, 10);
+    let view = View { renderer: &mut r, camera: "top", record_every: Some(5) };
+    let rec2 = play(task, 2, &mut rl, Some(view)).unwrap();
+    assert_eq!(rec2.actions, rec.actions);
+    assert_eq!(rl.labels.expert_actions, rec.actions, "the shadow expert takes the acting expert's actions");
+    let (next, _) = dataset::motions(&rec, 2).unwrap();
+    let last = *rec.frame_steps.last().unwrap();
+    let mut checked = 0;
+    for (t, step) in rec.frame_steps.iter().enumerate() {
+        let Some((_, m)) = rl.labels.targets.iter().find(|(s, _)| s == step) else {
+            assert_eq!(*step, last, "only the final frame has no label");
+            continue;
+        };
+        assert_eq!((&m.dx, &m.dy), (&next[t].dx, &next[t].dy), "frame {t} (step {step})");
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} labelled frames");
+    assert!(next.iter().any(|m| m.dx.iter().any(|d| d.abs() > 0.5)), "the episode moves");
+}
+
+#[test]
+fn a_relabelled_recording_keeps_the_experts_motion_and_every_episode() {
+    let root = scratch("relabel");
+    let cfg = RecordConfig {
+        root: root.clone(),
+        tasks: vec![Task::ButtonTop],
+        cameras: vec!["top"],
+        seeds: vec![2],
+        size: 64,
+        frame_stride: 5,
+        k_steps: 10,
+        keep_failures: false,
+    };
+    let mut make =
+        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Hold)) };
+    let actor = dataset::Actor::Relabelled { name: "hold", make: &mut make };
+    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    assert_eq!(index.episodes.len(), 1, "a policy's unsolved episode is written: its labels are the expert's");
+    let got = dataset::read_episode(&root.join(&index.episodes[0].path)).unwrap();
+    assert_eq!(got.meta.relabelled_from.as_deref(), Some("hold"));
+    assert_eq!(got.meta.status, "timeout");
+    assert!(got.actions.data.chunks(4).all(|a| a == [0.0, 0.0, 0.0, -1.0]), "actions.npy: what was done");
+    let ea: ltm_sim::npy::Array<f32> =
+        ltm_sim::npy::read(root.join(&index.episodes[0].path).join("expert_actions.npy")).unwrap();
+    assert_eq!(ea.shape, vec![got.meta.steps, 4]);
+    assert!(ea.data.chunks(4).any(|a| a[..3].iter().any(|v| v.abs() > 0.1)), "the expert wants to move");
+    // the arm never moved, yet the stored motion is the expert's: the gripper moves in it
+    let px = |v: f32| (v - 0.5) * 2.0 * ltm_core::config::MOTION_RANGE * 64.0;
+    let moving = |d: &[f32]| d.chunks(2 * 64 * 64).filter(|f| f.iter().any(|v| px(*v).abs() > 0.5)).count();
+    assert!(moving(&got.flow.data) >= got.meta.num_frames - 1, "every labelled frame has the expert's motion");
+    assert_eq!(moving(&got.flow_prev.data), 0, "what happened: nothing moved");
+    let _ = std::fs::remove_dir_all(&root);
 }

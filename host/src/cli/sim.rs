@@ -4,11 +4,14 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::Result;
-use ltm_sim::dataset::{self, DEFAULT_FRAME_STRIDE, RecordConfig};
+use anyhow::{Context, Result};
+use ltm_sim::Policy;
+use ltm_sim::dataset::{self, Actor, DEFAULT_FRAME_STRIDE, RecordConfig};
 use ltm_sim::eval::parse_seeds;
 use ltm_sim::render::parse_cameras;
 use ltm_sim::{ALL_TASKS, CAMERAS, Task};
+
+use crate::policy::{Factory, Kind, LtmArgs, PrevFlow};
 
 /// Which episodes a command runs: `--tasks`, `--cameras`, `--seeds` (shared by
 /// `host sim record` and `host eval`).
@@ -69,6 +72,18 @@ pub struct RecordArgs {
     /// Also write episodes the expert did not solve (flagged in meta.json).
     #[arg(long)]
     pub keep_failures: bool,
+    /// Who acts: `expert` (the default dataset), or a learned policy (`ltm-h`, `ltm-s`,
+    /// `sys1-only`) whose episodes the expert relabels (DAgger): `flow.npy` then holds the
+    /// expert's motion from every visited state, `expert_actions.npy` its actions, and every
+    /// episode is written, solved or not.
+    #[arg(long, default_value = "expert")]
+    pub policy: String,
+    /// System-2 model of a learned policy: a manifest variant, or `oracle`.
+    #[arg(long, default_value = "student")]
+    pub model: String,
+    /// Folder with `manifest.json` and the exported models (learned policies).
+    #[arg(long, default_value_os_t = crate::policy::default_models_dir())]
+    pub models: PathBuf,
 }
 
 /// Runs `host sim`.
@@ -106,7 +121,33 @@ fn record(a: RecordArgs) -> Result<()> {
         keep_failures: a.keep_failures,
     };
     let mut err = std::io::stderr();
-    let index = dataset::record(&cfg, |p| {
+    let kind = Kind::from_policy(&a.policy)?;
+    let factory = match kind {
+        None => None,
+        Some(kind) => {
+            let args = LtmArgs {
+                model: a.model.clone(),
+                steps: None,
+                prev_flow: PrevFlow::Core,
+                k: a.k,
+                models: a.models.clone(),
+                model_threads: 1,
+            };
+            let f = Factory::new(kind, &args, a.size)?;
+            println!("{}", f.describe());
+            Some(f)
+        }
+    };
+    let name = format!("{} {}", a.policy, a.model);
+    let mut make = |t: Task, c: &'static str, s: u64| -> Result<Box<dyn Policy + '_>> {
+        let f = factory.as_ref().context("no policy factory")?;
+        Ok(Box::new(f.policy(t, c, s)?))
+    };
+    let actor = match kind {
+        None => Actor::Expert,
+        Some(_) => Actor::Relabelled { name: &name, make: &mut make },
+    };
+    let index = dataset::record_with(&cfg, actor, |p| {
         let eta = if p.done > 0 { p.elapsed_s / p.done as f64 * (p.total - p.done) as f64 } else { 0.0 };
         let width = 30;
         let filled = width * p.done / p.total.max(1);
