@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
-run() { local name=$1; shift; echo "== $name: $*"; $H eval "$@" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"; }
+run() { local name=$1; shift; echo "== $name: $*"; $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"; }
 declare -A E=(
   [expert]="--policy expert $ALL --seeds 0..2"
   [ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 0..2"
