@@ -128,19 +128,24 @@ fn ground_truth_motion_warps_the_next_frame_back() {
     assert!(agree > 0.97, "the warped pixel lands on the same body: {agree:.3}");
 }
 
-#[test]
-fn dataset_roundtrip_and_resume() {
-    let root = scratch("dataset");
-    let cfg = RecordConfig {
-        root: root.clone(),
+/// One button-top episode (seed 2, top camera, 64 px, stride 5, k 10) recorded into `root`.
+fn button_top_seed2(root: &std::path::Path, keep_failures: bool) -> RecordConfig {
+    RecordConfig {
+        root: root.to_path_buf(),
         tasks: vec![Task::ButtonTop],
         cameras: vec!["top"],
         seeds: vec![2],
         size: 64,
         frame_stride: 5,
         k_steps: 10,
-        keep_failures: true,
-    };
+        keep_failures,
+    }
+}
+
+#[test]
+fn dataset_roundtrip_and_resume() {
+    let root = scratch("dataset");
+    let cfg = button_top_seed2(&root, true);
     let mut outcomes = vec![];
     let index = dataset::record(&cfg, |p| outcomes.push(p.outcome.clone())).unwrap();
     assert_eq!(index.episodes.len(), 1);
@@ -329,16 +334,7 @@ fn relabelling_the_experts_own_episode_gives_back_its_motion_and_actions() {
 #[test]
 fn a_relabelled_recording_keeps_the_experts_motion_and_every_episode() {
     let root = scratch("relabel");
-    let cfg = RecordConfig {
-        root: root.clone(),
-        tasks: vec![Task::ButtonTop],
-        cameras: vec!["top"],
-        seeds: vec![2],
-        size: 64,
-        frame_stride: 5,
-        k_steps: 10,
-        keep_failures: false,
-    };
+    let cfg = button_top_seed2(&root, false);
     let mut make =
         |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Hold)) };
     let actor = dataset::Actor::Relabelled { name: "hold", make: &mut make };
