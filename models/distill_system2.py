@@ -17,7 +17,7 @@ student's 4-step and the teacher's 25-step pixel-motion end-point error (px) on 
 itself at its own timesteps instead of on the teacher's trajectory: for a student step at t
 (the first one from pure noise, as at inference) the target is the v that makes the step's x₀
 estimate the true motion, and the loss is the x₀ error. `--moving-weight W` weighs pixels whose
-true motion exceeds 0.5 px by 1 + W (both objectives): ~95 % of pixels are static, and the arm's
+true motion exceeds `--moving-threshold-px` (0.5) by 1 + W (both objectives): ~95 % of pixels are static, and the arm's
 and objects' motion is what System 1 acts on. No teacher calls, so an iteration costs what a
 teacher iteration does.
 """
@@ -86,9 +86,10 @@ def sample(model, cond, text, steps, prediction, gen, autocast=True, scale=1.0):
     return x / scale
 
 
-def moving_weights(x0, side, weight):
-    """Per-pixel loss weights [B,1,H,W]: 1 + weight where the true motion exceeds 0.5 px."""
-    moving = (x0 * PX_PER_UNIT * side).pow(2).sum(1, keepdim=True).sqrt() > 0.5
+def moving_weights(x0, side, weight, threshold_px=0.5):
+    """Per-pixel loss weights [B,1,H,W]: 1 + weight where the true motion `x0` (model space,
+    not signal-scaled) exceeds `threshold_px` pixels."""
+    moving = (x0 * PX_PER_UNIT * side).pow(2).sum(1, keepdim=True).sqrt() > threshold_px
     return 1.0 + weight * moving.float()
 
 
@@ -151,6 +152,9 @@ def main():
     ap.add_argument("--objective", default="teacher", choices=["teacher", "data"],
                     help="teacher: land where the teacher's sub-steps land; data: x0 = the recorded motion")
     ap.add_argument("--moving-weight", type=float, default=0.0, help="extra loss weight on moving pixels")
+    ap.add_argument("--moving-threshold-px", type=float, default=0.5,
+                    help="a pixel is moving above this true motion (px); the shipped student was trained with "
+                         "0.0625 (the threshold was then applied to the x8 signal-scaled motion)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--val", type=int, default=48, help="held-out pairs for the EPE check")
     a = ap.parse_args()
@@ -224,7 +228,7 @@ def main():
         # the first student step starts from pure noise at inference; train it on that
         first = (n == 0).view(-1, 1, 1, 1)
         xt = torch.where(first, eps, at.sqrt() * x0 + (1 - at).sqrt() * eps)
-        w = moving_weights(x0, side, a.moving_weight)
+        w = moving_weights(x0 / S, side, a.moving_weight, a.moving_threshold_px)
         if a.objective == "teacher":
             xtp = teacher_target(teacher, xt, cond, text, t, tp, a.teacher_substeps, S)
             apv = a_of(tp)

@@ -67,6 +67,14 @@ def card(path, title, lines):
     path.write_text(f"# {title}\n\n" + "\n".join(lines) + "\n")
 
 
+def moving_rule(ta):
+    """Which pixels a student run weighted as moving."""
+    if "moving_threshold_px" in ta:
+        return f"above {ta['moving_threshold_px']:g} px of true motion"
+    return ("above 0.0625 px of true motion: the run predates `--moving-threshold-px` and applied the 0.5 threshold "
+            "to the x8 signal-scaled motion; `--moving-threshold-px 0.0625` reproduces it")
+
+
 def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
     log = ck["log"]
     el = max((r.get("elapsed_s", 0) for r in log), default=0)
@@ -98,14 +106,17 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
             lines.append(f"- a {ta['steps']}-step v-prediction student (distilled from the teacher by "
                          f"`models/distill_system2.py`), then fine-tuned on the recorded motion at its own "
                          f"{ta['steps']} timesteps (`--objective data`: x₀ error, the first step from pure noise; "
-                         f"moving pixels weighted {1 + ta.get('moving_weight', 0):g}×) from `{ta['init']}`")
+                         f"moving pixels weighted {1 + ta.get('moving_weight', 0):g}× {moving_rule(ta)}) from `{ta['init']}`")
         else:
             lines.append(f"- distilled from the teacher by `models/distill_system2.py` ({ta['steps']} student steps, "
                          f"{ta['teacher_substeps']} teacher DDIM steps per student step, v-prediction"
                          + (f", moving pixels weighted {1 + ta['moving_weight']:g}×" if ta.get("moving_weight") else "")
                          + ")")
-        extra = "".join(f" --{k.replace('_', '-')} {ta[k]}" for k in ("init", "objective", "moving_weight", "batch", "lr")
+        extra = "".join(f" --{k.replace('_', '-')} {ta[k]}" for k in ("init", "objective", "moving_weight",
+                                                                      "moving_threshold_px", "batch", "lr")
                         if ta.get(k) is not None and (k != "objective" or ta[k] != "teacher"))
+        if ta.get("moving_weight") and "moving_threshold_px" not in ta:
+            extra += " --moving-threshold-px 0.0625"  # what that run did (see moving_rule)
         lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data {ta['data']} "
                      f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}{extra}`")
     metrics = OUT / "metrics_system2.md"
