@@ -157,12 +157,24 @@ pub struct EpisodeFiles {
 /// The motions y(t, t+k) and y(t, t−k) of every frame of a recording (targets clamped to
 /// the episode).
 pub fn motions(rec: &Recording, k_frames: usize) -> Result<(Vec<Motion>, Vec<Motion>)> {
+    Ok((next_motions(rec, k_frames)?, prev_motions(rec, k_frames)?))
+}
+
+/// y(i, j) between two recorded frames.
+fn frame_motion(rec: &Recording, i: usize, j: usize) -> Result<Motion> {
     let cam = rec.camera.as_ref().context("the recording has no camera")?;
-    let t = rec.frames.len();
-    let one = |i: usize, j: usize| pixel_motion(cam, &rec.frames[i], &rec.poses[i], cam, &rec.frames[j], &rec.poses[j]);
-    let next = (0..t).map(|i| one(i, (i + k_frames).min(t.saturating_sub(1)))).collect::<Result<Vec<_>>>()?;
-    let prev = (0..t).map(|i| one(i, i.saturating_sub(k_frames))).collect::<Result<Vec<_>>>()?;
-    Ok((next, prev))
+    pixel_motion(cam, &rec.frames[i], &rec.poses[i], cam, &rec.frames[j], &rec.poses[j])
+}
+
+/// y(t, t+k) of every frame, clamped to the last frame.
+fn next_motions(rec: &Recording, k_frames: usize) -> Result<Vec<Motion>> {
+    let last = rec.frames.len().saturating_sub(1);
+    (0..rec.frames.len()).map(|i| frame_motion(rec, i, (i + k_frames).min(last))).collect()
+}
+
+/// y(t, t−k) of every frame, clamped to the first frame.
+fn prev_motions(rec: &Recording, k_frames: usize) -> Result<Vec<Motion>> {
+    (0..rec.frames.len()).map(|i| frame_motion(rec, i, i.saturating_sub(k_frames))).collect()
 }
 
 fn status_parts(s: &Status) -> (&'static str, Option<String>) {
@@ -182,17 +194,13 @@ pub fn write_episode(dir: &Path, rec: &Recording, frame_stride: usize, k_steps: 
 /// The expert motion of every frame of a relabelled recording: the label taken at the frame's
 /// step, or zero motion for a final frame the policy was not asked to act on.
 fn labelled_targets(rec: &Recording, labels: &Labels) -> Result<Vec<Motion>> {
-    let cam = rec.camera.as_ref().context("the recording has no camera")?;
     let last = rec.frames.len().saturating_sub(1);
     (0..rec.frames.len())
         .map(|i| {
             let step = rec.frame_steps[i];
             match labels.targets.iter().find(|(s, _)| *s == step) {
                 Some((_, m)) => Ok(m.clone()),
-                None if i == last => {
-                    let (f, p) = (&rec.frames[i], &rec.poses[i]);
-                    pixel_motion(cam, f, p, cam, f, p)
-                }
+                None if i == last => frame_motion(rec, i, i),
                 None => bail!("no expert label for the frame at step {step}"),
             }
         })
@@ -227,9 +235,13 @@ pub fn write_episode_labelled(
     npy::write(dir.join("depth.npy"), &[t, h, w], &depth)?;
     let seg: Vec<i32> = rec.frames.iter().flat_map(|f| f.seg.iter().copied()).collect();
     npy::write(dir.join("seg.npy"), &[t, h, w], &seg)?;
-    let (mut next, prev) = motions(rec, k_frames)?;
+    // a relabelled recording's targets are the expert's, not the recorded motion
+    let next = match labels {
+        Some((_, l)) => labelled_targets(rec, l)?,
+        None => next_motions(rec, k_frames)?,
+    };
+    let prev = prev_motions(rec, k_frames)?;
     if let Some((_, l)) = labels {
-        next = labelled_targets(rec, l)?;
         let n = rec.actions.len();
         if l.expert_actions.len() < n {
             bail!("{} expert actions for {n} control steps", l.expert_actions.len());
