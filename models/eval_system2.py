@@ -78,36 +78,34 @@ def main():
     rows = [{"model": "zero motion", "steps": 0, **metrics(torch.zeros_like(tgt)), "ms_per_step": 0.0}]
     for spec in a.model:
         name, steps = spec.rsplit(":", 1)
+        steps = int(steps)
         if name.endswith(".pt"):
             ck = torch.load(name, map_location="cpu")
             unet = N.make_unet(side)
             unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
             unet.eval()
             pred, scale = ck.get("prediction", "epsilon"), T.signal_scale(ck)
-            t0 = time.time()
-            c = torch.cat([cond[:, :3], cond[:, 3:] * scale], 1)
-            x = torch_sample(unet, c, text, int(steps), pred, torch.Generator().manual_seed(11), scale=scale)
-            ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
-            rows.append({"model": name, "steps": int(steps), "prediction": pred, "signal_scale": scale, **metrics(x),
-                         "ms_per_step": ms, "iter": ck.get("iter")})
-            print(rows[-1], flush=True)
-            continue
-        entry = next((e for e in manifest["models"] if e["role"] == "system2" and e["variant"] == name), None)
-        path = TRAINED / entry["file"] if entry else pathlib.Path(name)
-        pred = entry["prediction"] if entry else ("v_prediction" if "student" in name else "epsilon")
-        scale = float(entry.get("signal_scale", 1.0)) if entry else a.signal_scale
-        sess = session(path, a.threads)
+            extra = {"iter": ck.get("iter")}
+            run = lambda c: torch_sample(unet, c, text, steps, pred, torch.Generator().manual_seed(11), scale=scale)
+        else:
+            entry = next((e for e in manifest["models"] if e["role"] == "system2" and e["variant"] == name), None)
+            path = TRAINED / entry["file"] if entry else pathlib.Path(name)
+            pred = entry["prediction"] if entry else ("v_prediction" if "student" in name else "epsilon")
+            scale = float(entry.get("signal_scale", 1.0)) if entry else a.signal_scale
+            sess = session(path, a.threads)
+            extra = {"file": path.name, "bytes": path.stat().st_size}
+            run = lambda c: sample(sess, c, text, steps, pred, seed=11, scale=scale)
         t0 = time.time()
-        c = torch.cat([cond[:, :3], cond[:, 3:] * scale], 1)
-        x = sample(sess, c, text, int(steps), pred, seed=11, scale=scale)
-        ms = (time.time() - t0) * 1e3 / (a.pairs * int(steps))
-        rows.append({"model": name, "file": path.name, "steps": int(steps), "prediction": pred, "signal_scale": scale,
-                     **metrics(x), "ms_per_step": ms, "bytes": path.stat().st_size})
+        x = run(torch.cat([cond[:, :3], cond[:, 3:] * scale], 1))
+        ms = (time.time() - t0) * 1e3 / (a.pairs * steps)
+        rows.append({"model": name, "steps": steps, "prediction": pred, "signal_scale": scale, **metrics(x),
+                     "ms_per_step": ms, **extra})
         print(rows[-1], flush=True)
-    print(f"\n{a.pairs} held-out pairs (seeds 0-4, every task x camera), {side} px, onnxruntime {a.threads} thread(s)\n")
+    print(f"\n{a.pairs} held-out pairs (seeds 0-4, every task x camera), {side} px, {a.threads} thread(s) "
+          "(onnxruntime; .pt checkpoints: torch bf16)\n")
     print("EPE: end-point error; gripper: its pixels (hand + fingers); cos: mean forecast vs true gripper motion, "
           "pairs where it moves > 0.5 px; still: share of those where the forecast gripper moves < 0.25 px\n")
-    print("| model | DDIM steps | EPE all px | EPE moving px | EPE gripper px | gripper cos | gripper still | ORT ms/step |")
+    print("| model | DDIM steps | EPE all px | EPE moving px | EPE gripper px | gripper cos | gripper still | ms/step |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['model']} | {r['steps']} | {r['epe_px']:.3f} | {r['epe_moving_px']:.3f} | {r['epe_gripper_px']:.3f} "
