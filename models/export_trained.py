@@ -63,6 +63,33 @@ def vit_entry(name, size, **extra):
             "contract": {"in_channels": C.VIT_IN_CHANNELS, "out_channels": C.ACTION_DIM}, **extra}
 
 
+def data_lines(data):
+    """One line per dataset root of a training run: how many episodes, and for an expert-relabelled
+    (DAgger) root which policy acted and on which seeds (`host sim record --policy`)."""
+    here = pathlib.Path(__file__).parent
+    out = []
+    for r in data.split(","):
+        root = pathlib.Path(r) if pathlib.Path(r).is_absolute() else here / r.removeprefix("models/")
+        meta = root / "dataset.json"
+        if not meta.exists():
+            continue
+        eps = json.loads(meta.read_text())["episodes"]
+        seeds = sorted({e["seed"] for e in eps})
+        acted = {json.loads((root / e["path"] / "meta.json").read_text()).get("relabelled_from") for e in eps}
+        acted.discard(None)
+        solved = sum(e["success"] for e in eps)
+        if acted:
+            who = next(iter(acted)).split() if len(acted) == 1 else []
+            pm = f"--policy {who[0]} --model {who[1]}" if len(who) == 2 else "--policy P --model M"
+            out.append(f"- data `{r}`: {len(eps)} expert-relabelled episodes (DAgger) of `{', '.join(sorted(acted))}` "
+                       f"acting, seeds {seeds[0]}-{seeds[-1]}, {solved} solved by it; recorded with `host sim record "
+                       f"--out models/{r.removeprefix('models/')} {pm} --seeds {seeds[0]}..{seeds[-1] + 1}` (host/sim/DATASET.md)")
+        else:
+            out.append(f"- data `{r}`: {len(eps)} scripted-expert episodes, seeds {seeds[0]}-{seeds[-1]} "
+                       f"({solved} solved)")
+    return out
+
+
 def card(path, title, lines):
     path.write_text(f"# {title}\n\n" + "\n".join(lines) + "\n")
 
@@ -119,6 +146,7 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
             extra += " --moving-threshold-px 0.0625"  # what that run did (see moving_rule)
         lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data {ta['data']} "
                      f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}{extra}`")
+    lines += data_lines(ck["args"]["data"]) + [f"- {x}" for x in a.lineage]
     metrics = OUT / "metrics_system2.md"
     if metrics.exists():
         lines += ["", "## Pixel-motion error (all System-2 models)", "", metrics.read_text().strip()]
@@ -175,16 +203,22 @@ def export_system1(a, out, rng, s):
     register(out, vit_entry(name, s, params=N.n_params(vit)))
     f = flops(vit, (torch.from_numpy(obs),))
     vals = [r for r in ck["log"] if "val_mse" in r]
+    ta = ck["args"]
     lines = [
         f"- file: `{p.name}` (manifest role `system1`)",
         f"- parameters: {N.n_params(vit):,}; FLOPs per call: {f / 1e9:.3f} GFLOP; patch 8, width 192, 6 layers, "
         "3 heads, tanh head",
         f"- training: {ck['iter']} iterations, batch {ck['args']['batch']}, lr {ck['args']['lr']}, bf16 autocast with "
-        f"the patch embedding in fp32; data `{ck['args']['data']}`: scripted-expert episodes, input "
-        "[exact y(i,i+k), x_i, x_(i+j)] for j in the k-step window, target the expert's action",
+        f"the patch embedding in fp32"
+        + (f", started from the weights of `{ta['init']}`" if ta.get("init") else "")
+        + f"; data `{ta['data']}`: input [exact y(i,i+k), x_i, x_(i+j)] for j in the k-step window, target the "
+        "expert's action (in a relabelled episode: the expert's motion from the visited x_i and its action at the "
+        "visited x_(i+j))",
         f"- final validation action MSE (held-out seeds 0-4): {vals[-1]['val_mse'] if vals else float('nan'):.4f}",
-        "- command: `models/.venv/bin/python models/train_system1.py --data models/data/sim64 --iters 2000`",
-    ]
+        "- command: `models/.venv/bin/python models/train_system1.py "
+        + " ".join(f"--{k.replace('_', '-')} {ta[k]}" for k in ("data", "init", "iters", "batch", "lr") if ta.get(k))
+        + "`",
+    ] + data_lines(ta["data"]) + [f"- {x}" for x in a.lineage]
     metrics = OUT / "metrics_system1.md"
     if metrics.exists():
         lines += ["", metrics.read_text().strip()]
@@ -204,6 +238,8 @@ def main():
     ap.add_argument("--resume-copy", action="store_true", help="also write fp16 weights to resume training from")
     ap.add_argument("--system1", help="System-1 checkpoint (.pt)")
     ap.add_argument("--name1", default="system1_vit64")
+    ap.add_argument("--lineage", action="append", default=[],
+                    help="a line for the model cards, e.g. which exported model acted in a DAgger dataset")
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args()
     out = pathlib.Path(a.out)

@@ -36,6 +36,11 @@ class Episode:
         # `host sim record --policy P`: another policy acted and the expert relabelled it;
         # flow.npy is then the expert's motion from each visited state
         self.relabelled = self.meta.get("relabelled_from")
+        # the action to imitate at every step: the expert's own, or in a relabelled episode the
+        # shadow expert's action from the visited state (not the acting policy's)
+        self.target_actions = np.load(self.dir / "expert_actions.npy") if self.relabelled else self.actions
+        if self.target_actions.shape != self.actions.shape:
+            raise ValueError(f"{d}: expert_actions {self.target_actions.shape} != actions {self.actions.shape}")
         if abs(self.meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
             raise ValueError(f"{d}: motion_range {self.meta['motion_range']} != contract {C.MOTION_RANGE}")
 

@@ -4,6 +4,11 @@ action taken at i+j (paper eq. 3), supervised by the scripted experts' actions.
 The motion input is the simulator's exact y(i, i+k) during training (System 2's forecast at
 run time), in model space. j runs over the frames recorded between two System-2 calls.
 
+DAgger: relabelled episodes (`host sim record --policy ltm-s ...`, host/sim/DATASET.md) are used
+whatever their outcome, with the states the acting policy visited as input, the expert's motion
+from x_i as the motion, and the expert's action at i+j (`expert_actions.npy`) as the target.
+Validation stays on the expert's held-out seeds.
+
 Run:  models/.venv/bin/python models/train_system1.py --data DATA_DIR --iters 3000
       (data-parallel: models/.venv/bin/torchrun --nproc_per_node N models/train_system1.py ...)
 """
@@ -25,9 +30,11 @@ class ActionPairs:
         self.train, self.val = [], []
         for d in ltm_data.episodes(root):
             e = ltm_data.Episode(d)
-            # relabelled episodes are left out: their forecast (the expert's motion from x_i) and
-            # the later frames x_(i+j) (where the acting policy went) need not agree
-            if e.meta.get("success", False) and not e.relabelled:
+            if e.relabelled:
+                if e.meta["seed"] < hold_out:
+                    raise SystemExit(f"{d}: a relabelled episode on held-out seed {e.meta['seed']}")
+                self.train.append(e)  # its labels are the expert's, solved or not
+            elif e.meta.get("success", False):
                 (self.val if e.meta["seed"] < hold_out else self.train).append(e)
         if not self.train:
             raise SystemExit(f"no successful episodes under {root}")
@@ -55,7 +62,7 @@ class ActionPairs:
             x0 = e.rgb[i].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
             x1 = e.rgb[ij].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
             obs.append(np.concatenate([flow, x0, x1], 0))
-            act.append(e.actions[s])
+            act.append(e.target_actions[s])
         return torch.from_numpy(np.stack(obs)), torch.from_numpy(np.stack(act).astype(np.float32))
 
 
@@ -69,6 +76,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ckpt-every", type=int, default=250)
     ap.add_argument("--resume", default=None)
+    ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fresh optimiser, iteration 0)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     dist = T.Dist()
@@ -84,6 +92,10 @@ def main():
         ck = torch.load(a.resume, map_location="cpu")
         model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
         start, log = ck.get("iter", 0), ck.get("log", [])
+    elif a.init:
+        ck = torch.load(a.init, map_location="cpu")
+        model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+        log = [{"init": a.init}]
     train_model, model = dist.wrap(model)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.05)
     dev = dist.device
