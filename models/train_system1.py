@@ -9,6 +9,11 @@ whatever their outcome, with the states the acting policy visited as input, the 
 from x_i as the motion, and the expert's action at i+j (`expert_actions.npy`) as the target.
 Validation stays on the expert's held-out seeds.
 
+System 2's own forecasts (`--forecasts DIR` from forecast_cache.py): with probability
+`--forecast-prob` a pair whose x_i has one takes the forecast instead of the exact motion, so
+the ViT-T learns from what it is given at run time; validation then also reports the action MSE
+with forecasts as input (`val_mse_forecast`).
+
 Run:  models/.venv/bin/python models/train_system1.py --data DATA_DIR --iters 3000
       (data-parallel: models/.venv/bin/torchrun --nproc_per_node N models/train_system1.py ...)
 """
@@ -23,13 +28,23 @@ import ltm_contract as C
 import ltm_data
 import ltm_nets as N
 import ltm_train as T
+from forecast_cache import episode_key
 
 
 class ActionPairs:
-    def __init__(self, root, hold_out=5):
+    def __init__(self, root, hold_out=5, forecasts=None):
         self.train, self.val = [], []
+        n_fc = 0
         for d in ltm_data.episodes(root):
             e = ltm_data.Episode(d)
+            # System 2's forecasts from x_i (forecast_cache.py), by frame
+            e.forecast = {}
+            if forecasts:
+                fp = pathlib.Path(forecasts) / episode_key(d)
+                if fp.exists():
+                    z = np.load(fp)
+                    e.forecast = dict(zip(z["frames"].tolist(), z["flow"]))
+                    n_fc += 1
             if e.relabelled:
                 if e.meta["seed"] < hold_out:
                     raise SystemExit(f"{d}: a relabelled episode on held-out seed {e.meta['seed']}")
@@ -38,6 +53,9 @@ class ActionPairs:
                 (self.val if e.meta["seed"] < hold_out else self.train).append(e)
         if not self.train:
             raise SystemExit(f"no successful episodes under {root}")
+        if forecasts and not n_fc:
+            raise SystemExit(f"no forecasts for these episodes under {forecasts} (run forecast_cache.py)")
+        self.with_forecasts = n_fc
         self.k = self.train[0].meta["k_frames"]
         self.idx = {n: self._index(es) for n, es in (("train", self.train), ("val", self.val))}
 
@@ -52,13 +70,20 @@ class ActionPairs:
                         out.append((ei, i, i + j, steps[i + j]))
         return out
 
-    def batch(self, n, rng, split="train"):
+    def batch(self, n, rng, split="train", forecast_prob=0.0, only_forecast=False):
+        """n (obs, action) pairs; with probability `forecast_prob` a pair whose x_i has a cached
+        System-2 forecast takes it as the motion input instead of the exact motion
+        (`only_forecast`: only such pairs, always with the forecast)."""
         eps, idx = (self.train, self.idx["train"]) if split == "train" else (self.val, self.idx["val"])
+        if only_forecast:
+            idx = [q for q in idx if q[1] in eps[q[0]].forecast]
+            forecast_prob = 1.0
         obs, act = [], []
         for q in rng.integers(len(idx), size=n):
             ei, i, ij, s = idx[q]
             e = eps[ei]
-            flow = e.flow[i].astype(np.float32) * 2 - 1
+            fc = e.forecast.get(i)
+            flow = (fc if fc is not None and rng.random() < forecast_prob else e.flow[i]).astype(np.float32) * 2 - 1
             x0 = e.rgb[i].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
             x1 = e.rgb[ij].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
             obs.append(np.concatenate([flow, x0, x1], 0))
@@ -76,6 +101,9 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ckpt-every", type=int, default=250)
     ap.add_argument("--resume", default=None)
+    ap.add_argument("--forecasts", default=None, help="forecast_cache.py output: System 2's forecasts as motion input")
+    ap.add_argument("--forecast-prob", type=float, default=0.5,
+                    help="share of the pairs with a cached forecast that take it instead of the exact motion")
     ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fresh optimiser, iteration 0)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -84,8 +112,10 @@ def main():
     rng = np.random.default_rng(dist.seed(0))
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = ActionPairs(a.data)
-    print(f"{len(data.train)} train / {len(data.val)} val episodes, {len(data.idx['train'])} pairs", flush=True)
+    data = ActionPairs(a.data, forecasts=a.forecasts)
+    print(f"{len(data.train)} train / {len(data.val)} val episodes, {len(data.idx['train'])} pairs"
+          + (f", forecasts for {data.with_forecasts} episodes" if a.forecasts else ""), flush=True)
+    fc_val = a.forecasts and any(e.forecast for e in data.val)
     model = N.VitT(data.train[0].rgb.shape[1])
     start, log = 0, []
     if a.resume:
@@ -103,7 +133,7 @@ def main():
     for it in range(start, a.iters):
         lr = T.cosine_lr(a.lr, it, a.iters, warmup=100)
         T.set_lr(opt, lr)
-        obs, act = data.batch(a.batch, rng)
+        obs, act = data.batch(a.batch, rng, forecast_prob=a.forecast_prob if a.forecasts else 0.0)
         obs, act = obs.to(dev), act.to(dev)
         with torch.autocast(dev.type, dtype=torch.bfloat16):
             pred = train_model(obs)
@@ -119,10 +149,14 @@ def main():
             with torch.no_grad():
                 vo, va = data.batch(256, np.random.default_rng(1), split="val") if data.val else data.batch(256, rng)
                 vl = float(torch.nn.functional.mse_loss(model(vo.to(dev)).float().cpu(), va))
+                rec = {"iter": it + 1, "val_mse": vl}
+                if fc_val:  # the same kind of held-out pairs, motion input = System 2's forecast
+                    vo, va = data.batch(256, np.random.default_rng(1), split="val", only_forecast=True)
+                    rec["val_mse_forecast"] = float(torch.nn.functional.mse_loss(model(vo.to(dev)).float().cpu(), va))
             model.train()
-            log.append({"iter": it + 1, "val_mse": vl})
+            log.append(rec)
             T.save_checkpoint(out, {"model": model.state_dict(), "iter": it + 1, "log": log, "args": vars(a)}, log)
-            print(f"checkpoint {it + 1}: val mse {vl:.4f}", flush=True)
+            print(f"checkpoint {it + 1}: " + ", ".join(f"{k} {v:.4f}" for k, v in rec.items() if k != "iter"), flush=True)
     dist.close()
 
 

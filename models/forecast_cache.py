@@ -1,0 +1,92 @@
+"""System-2 forecasts for System-1 training: runs a System-2 checkpoint over recorded episodes,
+the way the controller calls it (every `--every` frames, i.e. every k control steps; zero
+previous motion at the first call, afterwards the recorded y(i, i-k); the episode's own
+instruction; DDIM from seeded noise), and stores each episode's forecasts so `train_system1.py
+--forecasts DIR` can show the ViT-T what System 2 really gives it instead of the exact motion.
+
+Run:  models/.venv/bin/python models/forecast_cache.py --data models/data/sim64,models/data/dagger64_s \\
+          --model models/runs/student_dagger/ckpt.pt --out models/data/forecasts/student_dagger
+Writes OUT/<root name>/<task>/<camera>/<seed>.npz with `frames` [F] (frame indices) and `flow`
+[F,2,H,W] (f16, the dataset's [0,1] encoding, like flow.npy) plus OUT/cache.json (model, steps,
+settings). Resumable: an episode whose file exists is skipped; files are written atomically.
+"""
+import argparse
+import json
+import pathlib
+import time
+
+import numpy as np
+import torch
+
+import ltm_data
+import ltm_nets as N
+import ltm_train as T
+from distill_system2 import sample
+
+
+def episode_key(d):
+    d = pathlib.Path(d)
+    return pathlib.Path(d.parents[2].name) / d.parents[1].name / d.parent.name / f"{d.name}.npz"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", required=True, help="dataset roots, comma-separated")
+    ap.add_argument("--model", required=True, help="System-2 checkpoint (.pt)")
+    ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--every", type=int, default=None, help="frames between forecasts (default: k_frames)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seeds", default=None, help="only episodes with seed in A..B (half-open)")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    import text_encoder
+
+    ck = torch.load(a.model, map_location="cpu")
+    pred, scale = ck.get("prediction", "epsilon"), T.signal_scale(ck)
+    out = pathlib.Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = {"model": a.model, "iter": ck.get("iter"), "steps": a.steps, "prediction": pred, "signal_scale": scale}
+    cj = out / "cache.json"
+    if cj.exists() and {k: v for k, v in json.loads(cj.read_text()).items() if k in settings} != settings:
+        raise SystemExit(f"{out} holds forecasts of another model or setting ({cj}); use a new --out")
+    cj.write_text(json.dumps(settings, indent=1) + "\n")
+    lo, hi = (int(x) for x in a.seeds.split("..")) if a.seeds else (0, 1 << 30)
+    eps = [d for d in ltm_data.episodes(a.data) if not (out / episode_key(d)).exists()]
+    unet = None
+    t0, n_done = time.time(), 0
+    for d in eps:
+        e = ltm_data.Episode(d)
+        if not lo <= e.meta["seed"] < hi:
+            continue
+        if unet is None:
+            unet = N.make_unet(e.rgb.shape[1])
+            unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+            unet.eval()
+        k = e.meta["k_frames"]
+        frames = np.arange(0, e.rgb.shape[0], a.every or k)
+        text = torch.from_numpy(text_encoder.embed([e.meta["instruction"]])[0]).view(1, 1, -1)
+        flows = []
+        for b in range(0, len(frames), a.batch):
+            fr = frames[b:b + a.batch]
+            rgb = torch.from_numpy(e.rgb[fr]).permute(0, 3, 1, 2).float() / 127.5 - 1.0
+            prev = e.flow_prev[fr].astype(np.float32)
+            prev[fr < k] = 0.5  # the first call of an episode sees zero motion
+            prev = torch.from_numpy(prev) * 2 - 1
+            cond = torch.cat([rgb, prev * scale], 1)
+            gen = torch.Generator().manual_seed(int(e.meta["seed"]) * 1000 + b)
+            with torch.no_grad():
+                x = sample(unet, cond, text.expand(len(fr), -1, -1), a.steps, pred, gen, scale=scale)
+            flows.append(((x.clamp(-1, 1) + 1) / 2).numpy().astype(np.float16))
+        p = out / episode_key(d)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(".partial.npz")
+        np.savez(tmp, frames=frames, flow=np.concatenate(flows))
+        tmp.replace(p)
+        n_done += len(frames)
+        print(f"{episode_key(d)}: {len(frames)} forecasts, {(time.time() - t0) / n_done * 1e3:.0f} ms each", flush=True)
+
+
+if __name__ == "__main__":
+    main()
