@@ -90,6 +90,16 @@ def data_lines(data):
     return out
 
 
+def forecast_source(d):
+    """', forecasts of MODEL (iteration N, S steps)' from a forecast_cache.py folder's cache.json."""
+    here = pathlib.Path(__file__).parent
+    for c in (pathlib.Path(d), here.parent / d, here / d):
+        if (c / "cache.json").exists():
+            m = json.loads((c / "cache.json").read_text())
+            return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps"
+    return ""
+
+
 def card(path, title, lines):
     path.write_text(f"# {title}\n\n" + "\n".join(lines) + "\n")
 
@@ -213,10 +223,18 @@ def export_system1(a, out, rng, s):
         + (f", started from the weights of `{ta['init']}`" if ta.get("init") else "")
         + f"; data `{ta['data']}`: input [exact y(i,i+k), x_i, x_(i+j)] for j in the k-step window, target the "
         "expert's action (in a relabelled episode: the expert's motion from the visited x_i and its action at the "
-        "visited x_(i+j))",
-        f"- final validation action MSE (held-out seeds 0-4): {vals[-1]['val_mse'] if vals else float('nan'):.4f}",
+        "visited x_(i+j))"
+        + (f"; with probability {ta['forecast_prob']:g} the motion input of a pair whose x_i has one is System 2's "
+           f"forecast (`{ta['forecasts']}`, models/forecast_cache.py{forecast_source(ta['forecasts'])}) instead of "
+           "the exact motion"
+           if ta.get("forecasts") else ""),
+        f"- final validation action MSE (held-out seeds 0-4): {vals[-1]['val_mse'] if vals else float('nan'):.4f} "
+        "with the exact motion as input"
+        + (f", {vals[-1]['val_mse_forecast']:.4f} with System 2's forecasts" if vals and "val_mse_forecast" in vals[-1]
+           else ""),
         "- command: `models/.venv/bin/python models/train_system1.py "
-        + " ".join(f"--{k.replace('_', '-')} {ta[k]}" for k in ("data", "init", "iters", "batch", "lr") if ta.get(k))
+        + " ".join(f"--{k.replace('_', '-')} {ta[k]}" for k in ("data", "forecasts", "forecast_prob", "init", "iters", "batch", "lr")
+                 if ta.get(k) is not None and (k != "forecast_prob" or ta.get("forecasts")))
         + "`",
     ] + data_lines(ta["data"]) + [f"- {x}" for x in a.lineage]
     metrics = OUT / "metrics_system1.md"
