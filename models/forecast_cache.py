@@ -53,16 +53,15 @@ def main():
         raise SystemExit(f"{out} holds forecasts of another model or setting ({cj}); use a new --out")
     cj.write_text(json.dumps(settings, indent=1) + "\n")
     lo, hi = (int(x) for x in a.seeds.split("..")) if a.seeds else (0, 1 << 30)
-    eps = [d for d in ltm_data.episodes(a.data) if not (out / episode_key(d)).exists()]
+    eps = [d for d in ltm_data.episodes(a.data) if not (out / episode_key(d)).exists()
+           and lo <= json.loads((d / "meta.json").read_text())["seed"] < hi]
     unet = None
     t0, n_done = time.time(), 0
     for d in eps:
         e = ltm_data.Episode(d)
-        if not lo <= e.meta["seed"] < hi:
-            continue
         if unet is None:
             unet = N.make_unet(e.rgb.shape[1])
-            unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+            unet.load_state_dict(T.float_weights(ck))
             unet.eval()
         k = e.meta["k_frames"]
         frames = np.arange(0, e.rgb.shape[0], a.every or k)
@@ -70,10 +69,7 @@ def main():
         flows = []
         for b in range(0, len(frames), a.batch):
             fr = frames[b:b + a.batch]
-            rgb = torch.from_numpy(e.rgb[fr]).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-            prev = e.flow_prev[fr].astype(np.float32)
-            prev[fr < k] = 0.5  # the first call of an episode sees zero motion
-            prev = torch.from_numpy(prev) * 2 - 1
+            rgb, prev = ltm_data.system2_condition(e.rgb[fr], e.flow_prev[fr], fr, k)
             cond = torch.cat([rgb, prev * scale], 1)
             gen = torch.Generator().manual_seed(int(e.meta["seed"]) * 1000 + b)
             with torch.no_grad():

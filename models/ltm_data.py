@@ -45,6 +45,16 @@ class Episode:
             raise ValueError(f"{d}: motion_range {self.meta['motion_range']} != contract {C.MOTION_RANGE}")
 
 
+def system2_condition(rgb, prev, frames, k_frames):
+    """System 2's image and previous-motion inputs, as the controller gives them: `rgb` [B,H,W,3]
+    u8 and `prev` [B,2,H,W] (encoded y(t, t-k), flow_prev.npy) of frames `frames` -> rgb
+    [B,3,H,W] in [-1, 1] and previous motion [B,2,H,W] in model space, zero motion for a frame
+    before k_frames (an episode's first forecast)."""
+    prev = prev.astype(np.float32)
+    prev[np.asarray(frames) < k_frames] = 0.5
+    return torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 127.5 - 1.0, torch.from_numpy(prev) * 2 - 1
+
+
 GRIPPER_BODIES = ("hand", "finger_left", "finger_right")  # host/sim/src/ltm_h.rs GRIPPER_BODIES
 
 
@@ -105,12 +115,10 @@ class System2Pairs:
             e = eps[ei]
             rgb.append(e.rgb[t])
             tgt.append(e.flow[t])
-            first = t < self.k_frames  # first forecast of an episode: zero previous motion
-            prev.append(np.full_like(e.flow_prev[t], 0.5) if first else e.flow_prev[t])
+            prev.append(e.flow_prev[t])
             caps = e.meta["instructions"]
             text.append(self.text[caps[rng.integers(len(caps))]])
-        rgb = torch.from_numpy(np.stack(rgb)).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-        prev = torch.from_numpy(np.stack(prev).astype(np.float32)) * 2 - 1
+        rgb, prev = system2_condition(np.stack(rgb), np.stack(prev), [t for _, t in pairs], self.k_frames)
         tgt = torch.from_numpy(np.stack(tgt).astype(np.float32)) * 2 - 1
         text = torch.from_numpy(np.stack(text)).unsqueeze(1)
         return rgb, prev, tgt, text
