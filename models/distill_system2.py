@@ -169,7 +169,7 @@ def main():
 
     teacher = N.make_unet(side)
     tk = torch.load(a.teacher, map_location="cpu")
-    teacher.load_state_dict({k: v.float() for k, v in tk["model"].items()})
+    teacher.load_state_dict(T.float_weights(tk))
     teacher.eval().requires_grad_(False)
     S = T.signal_scale(tk)
     print(f"teacher signal scale {S}", flush=True)
@@ -179,13 +179,13 @@ def main():
         ik = torch.load(a.init, map_location="cpu")
         if ik.get("prediction") != "v_prediction" or ik.get("steps") != a.steps or abs(T.signal_scale(ik) - S) > 1e-9:
             raise SystemExit(f"--init {a.init}: not a {a.steps}-step v-prediction student at signal scale {S}")
-        student.load_state_dict({k: v.float() for k, v in ik["model"].items()})
+        student.load_state_dict(T.float_weights(ik))
         print(f"student weights from {a.init}", flush=True)
     opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
     start, log = 0, []
     if a.resume:
         ck = torch.load(a.resume, map_location="cpu")
-        student.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+        student.load_state_dict(T.float_weights(ck))
         if "opt" in ck:
             opt.load_state_dict(ck["opt"])
         start, log = ck.get("iter", 0), ck.get("log", [])

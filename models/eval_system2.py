@@ -82,7 +82,7 @@ def main():
         if name.endswith(".pt"):
             ck = torch.load(name, map_location="cpu")
             unet = N.make_unet(side)
-            unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+            unet.load_state_dict(T.float_weights(ck))
             unet.eval()
             pred, scale = ck.get("prediction", "epsilon"), T.signal_scale(ck)
             extra = {"iter": ck.get("iter")}

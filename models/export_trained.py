@@ -63,15 +63,21 @@ def vit_entry(name, size, **extra):
             "contract": {"in_channels": C.VIT_IN_CHANNELS, "out_channels": C.ACTION_DIM}, **extra}
 
 
+def run_path(p):
+    """A path as a training run named it (absolute, relative to the repository root as
+    `models/data/...`, or to `models/` as `data/...`): the first of those that exists, else None."""
+    here = pathlib.Path(__file__).parent
+    return next((c for c in (pathlib.Path(p), here.parent / p, here / p) if c.exists()), None)
+
+
 def data_lines(data):
     """One line per dataset root of a training run: how many episodes, and for an expert-relabelled
     (DAgger) root which policy acted and on which seeds (`host sim record --policy`)."""
-    here = pathlib.Path(__file__).parent
     out = []
     for r in data.split(","):
-        root = pathlib.Path(r) if pathlib.Path(r).is_absolute() else here / r.removeprefix("models/")
-        meta = root / "dataset.json"
-        if not meta.exists():
+        root = run_path(r)
+        meta = root / "dataset.json" if root else None
+        if not (meta and meta.exists()):
             continue
         eps = json.loads(meta.read_text())["episodes"]
         seeds = sorted({e["seed"] for e in eps})
@@ -92,12 +98,11 @@ def data_lines(data):
 
 def forecast_source(d):
     """', forecasts of MODEL (iteration N, S steps)' from a forecast_cache.py folder's cache.json."""
-    here = pathlib.Path(__file__).parent
-    for c in (pathlib.Path(d), here.parent / d, here / d):
-        if (c / "cache.json").exists():
-            m = json.loads((c / "cache.json").read_text())
-            return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps"
-    return ""
+    c = run_path(d)
+    if not (c and (c / "cache.json").exists()):
+        return ""
+    m = json.loads((c / "cache.json").read_text())
+    return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps"
 
 
 def card(path, title, lines):
@@ -168,7 +173,7 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
 def export_system2(a, out, rng, s):
     ck = torch.load(a.system2, map_location="cpu")
     unet = N.make_unet(s)
-    unet.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+    unet.load_state_dict(T.float_weights(ck))
     m = N.UnetContract(unet).eval()
     sample = rng.uniform(-1, 1, (1, C.UNET_IN_CHANNELS, s, s)).astype(np.float32)
     t = np.array([480.0], np.float32)
@@ -203,7 +208,7 @@ def export_system2(a, out, rng, s):
 def export_system1(a, out, rng, s):
     ck = torch.load(a.system1, map_location="cpu")
     vit = N.VitT(s)
-    vit.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+    vit.load_state_dict(T.float_weights(ck))
     vit.eval()
     obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
     name = a.name1

@@ -22,6 +22,11 @@ def signal_scale(ck):
     return float(ck.get("signal_scale", ck.get("args", {}).get("signal_scale", 1.0)))
 
 
+def float_weights(ck):
+    """A checkpoint's model weights as f32 (checkpoints may store them in fp16)."""
+    return {k: v.float() for k, v in ck["model"].items()}
+
+
 def save_checkpoint(out, ck, log):
     """Writes out/ckpt.pt atomically (a crash never leaves a half-written checkpoint) and
     out/log.json."""

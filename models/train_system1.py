@@ -118,14 +118,10 @@ def main():
     fc_val = a.forecasts and any(e.forecast for e in data.val)
     model = N.VitT(data.train[0].rgb.shape[1])
     start, log = 0, []
-    if a.resume:
-        ck = torch.load(a.resume, map_location="cpu")
-        model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
-        start, log = ck.get("iter", 0), ck.get("log", [])
-    elif a.init:
-        ck = torch.load(a.init, map_location="cpu")
-        model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
-        log = [{"init": a.init}]
+    if a.resume or a.init:
+        ck = torch.load(a.resume or a.init, map_location="cpu")
+        model.load_state_dict(T.float_weights(ck))
+        start, log = (ck.get("iter", 0), ck.get("log", [])) if a.resume else (0, [{"init": a.init}])
     train_model, model = dist.wrap(model)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.05)
     dev = dist.device

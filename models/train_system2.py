@@ -70,10 +70,10 @@ def main():
     if ck and abs(T.signal_scale(ck) - a.signal_scale) > 1e-9:
         raise SystemExit(f"--signal-scale {a.signal_scale} != the resumed run's {T.signal_scale(ck)}")
     if a.init:
-        model.load_state_dict({k: v.float() for k, v in torch.load(a.init, map_location="cpu")["model"].items()})
+        model.load_state_dict(T.float_weights(torch.load(a.init, map_location="cpu")))
         print(f"weights from {a.init}", flush=True)
     if ck:
-        model.load_state_dict({k: v.float() for k, v in ck["model"].items()})
+        model.load_state_dict(T.float_weights(ck))
     train_model, model = dist.wrap(model)
     dev = dist.device
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=1e-4)
