@@ -38,10 +38,14 @@ ALPHAS = DDIMScheduler().alphas_cumprod.to(torch.float32)  # the core's schedule
 PX_PER_UNIT = C.MOTION_RANGE  # model-space flow · MOTION_RANGE · side = pixels
 
 
-def leading(steps):
-    """The DDIM timesteps of `steps` steps, leading spacing, offset 0 (core `Ddim`)."""
+def leading(steps, offset=0):
+    """The DDIM timesteps of `steps` steps, leading spacing, each + `offset` (diffusers'
+    `steps_offset`; core `Ddim`)."""
     ratio = C.TRAIN_TIMESTEPS // steps
-    return [i * ratio for i in range(steps)][::-1]
+    ts = [i * ratio + offset for i in range(steps)][::-1]
+    if ts[0] >= C.TRAIN_TIMESTEPS:
+        raise ValueError(f"{steps} steps at offset {offset} reach timestep {ts[0]} >= {C.TRAIN_TIMESTEPS}")
+    return ts
 
 
 def a_of(t):
@@ -74,10 +78,10 @@ def call(model, x, cond, t, text):
 
 
 @torch.no_grad()
-def sample(model, cond, text, steps, prediction, gen, autocast=True, scale=1.0):
+def sample(model, cond, text, steps, prediction, gen, autocast=True, scale=1.0, offset=0):
     """DDIM from noise; `cond` carries the previous motion already scaled; returns model space."""
     x = torch.randn(cond.shape[0], 2, cond.shape[2], cond.shape[3], generator=gen)
-    ts = leading(steps)
+    ts = leading(steps, offset)
     for i, t in enumerate(ts):
         tp = ts[i + 1] if i + 1 < len(ts) else -1
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
@@ -141,6 +145,9 @@ def main():
     ap.add_argument("--teacher", required=True, help="teacher checkpoint (.pt with 'model')")
     ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "runs" / "student"))
     ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--steps-offset", type=int, default=0,
+                    help="added to every student timestep; --steps 1 --steps-offset 750 trains a 4-step student's "
+                         "first step alone (the one-call forecast)")
     ap.add_argument("--teacher-substeps", type=int, default=4)
     ap.add_argument("--iters", type=int, default=600)
     ap.add_argument("--batch", type=int, default=24)
@@ -177,8 +184,11 @@ def main():
     student.load_state_dict(teacher.state_dict())
     if a.init:
         ik = torch.load(a.init, map_location="cpu")
-        if ik.get("prediction") != "v_prediction" or ik.get("steps") != a.steps or abs(T.signal_scale(ik) - S) > 1e-9:
-            raise SystemExit(f"--init {a.init}: not a {a.steps}-step v-prediction student at signal scale {S}")
+        have = set(leading(ik["steps"], ik.get("steps_offset", 0))) if ik.get("steps") else set()
+        want = leading(a.steps, a.steps_offset)
+        if ik.get("prediction") != "v_prediction" or not set(want) <= have or abs(T.signal_scale(ik) - S) > 1e-9:
+            raise SystemExit(f"--init {a.init}: not a v-prediction student at signal scale {S} trained at the "
+                             f"timesteps {want}")
         student.load_state_dict(T.float_weights(ik))
         print(f"student weights from {a.init}", flush=True)
     opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
@@ -191,14 +201,14 @@ def main():
         start, log = ck.get("iter", 0), ck.get("log", [])
         print(f"resumed at {start}", flush=True)
 
-    ts = torch.tensor(leading(a.steps) + [-1])
+    ts = torch.tensor(leading(a.steps, a.steps_offset) + [-1])
     vrgb, vprev, vtgt, vtext = data.batch(a.val, np.random.default_rng(123), train=False, corrupt=False)
     vcond = torch.cat([vrgb, vprev * S], 1)
 
     def validate():
         g = torch.Generator().manual_seed(7)
         student.eval()
-        e = epe(sample(student, vcond, vtext, a.steps, "v_prediction", g, scale=S), vtgt, side)
+        e = epe(sample(student, vcond, vtext, a.steps, "v_prediction", g, scale=S, offset=a.steps_offset), vtgt, side)
         student.train()
         return e
 
@@ -256,7 +266,8 @@ def main():
             e = validate()
             log.append({"iter": it + 1, "student_epe_px": e[0], "student_epe_moving_px": e[1]})
             ck = {"model": student.state_dict(), "opt": opt.state_dict(), "iter": it + 1, "log": log,
-                  "args": vars(a), "prediction": "v_prediction", "steps": a.steps, "signal_scale": S}
+                  "args": vars(a), "prediction": "v_prediction", "steps": a.steps, "steps_offset": a.steps_offset,
+                  "signal_scale": S}
             T.save_checkpoint(out, ck, log)
             print(f"checkpoint at {it + 1}: student {a.steps}-step EPE {e[0]:.3f} px, moving {e[1]:.3f} px", flush=True)
 

@@ -22,6 +22,7 @@ import ltm_contract as C
 import ltm_nets as N
 import ltm_train as T
 import quantize
+from distill_system2 import leading
 from export_probe import export, golden
 
 OUT = pathlib.Path(__file__).parent / "trained"
@@ -51,9 +52,10 @@ def register(out, entry):
     mp.write_text(json.dumps(m, indent=1) + "\n")
 
 
-def unet_entry(name, variant, size, steps, prediction, signal_scale, **extra):
+def unet_entry(name, variant, size, steps, prediction, signal_scale, steps_offset=0, **extra):
     return {"name": name, "role": "system2", "variant": variant, "file": f"{name}.onnx", "size": size,
-            "steps": steps, "prediction": prediction, "signal_scale": signal_scale,
+            "steps": steps, **({"steps_offset": steps_offset} if steps_offset else {}), "prediction": prediction,
+            "signal_scale": signal_scale,
             "contract": {"in_channels": C.UNET_IN_CHANNELS, "out_channels": C.UNET_OUT_CHANNELS,
                          "text_dim": C.TEXT_EMBED_DIM}, **extra}
 
@@ -102,7 +104,8 @@ def forecast_source(d):
     if not (c and (c / "cache.json").exists()):
         return ""
     m = json.loads((c / "cache.json").read_text())
-    return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps"
+    at = f" at offset {m['steps_offset']}" if m.get("steps_offset") else ""
+    return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps{at}"
 
 
 def card(path, title, lines):
@@ -124,8 +127,10 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
     lines = [
         f"- files: {', '.join(f'`{x}`' for x in files)} (manifest variant `{variant}`)",
         f"- parameters: {N.n_params(unet):,}; FLOPs per U-Net call: {f / 1e9:.2f} GFLOP (torch FlopCounterMode); "
-        f"{steps} calls per forecast ({prediction}, DDIM leading spacing, clip 1 in model space, signal scale "
-        f"{T.signal_scale(ck):g})",
+        f"{steps} call{'s' if steps > 1 else ''} per forecast ({prediction}, DDIM leading spacing"
+        + (f", timesteps + {a.steps_offset} (diffusers `steps_offset`): "
+           + ", ".join(str(t) for t in leading(steps, a.steps_offset)) if a.steps_offset else "")
+        + f", clip 1 in model space, signal scale {T.signal_scale(ck):g})",
         f"- training: {ck['iter']} iterations"
         + (f" (stopped at {ck['iter']} of a {ck['args']['iters']}-iteration cosine schedule)"
            if ck['iter'] < ck['args'].get('iters', ck['iter']) else "")
@@ -187,12 +192,14 @@ def export_system2(a, out, rng, s):
     if a.form != "fp32":
         quantize.compress_file(p, p, a.form)
     golden(p, {"sample": sample, "timestep": t, "text": text}, name, out)
-    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, scale, form=a.form, params=N.n_params(unet)))
+    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, scale, a.steps_offset, form=a.form,
+                             params=N.n_params(unet)))
     if a.quant:
         q = out / f"{name}_{a.quant}.onnx"
         quantize.compress_file(p, q, a.quant)
         golden(q, {"sample": sample, "timestep": t, "text": text}, q.stem, out)
-        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, scale, form=a.quant,
+        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, scale, a.steps_offset,
+                                 form=a.quant,
                                  params=N.n_params(unet)))
         files.append(q.name)
     f = flops(m, args)
@@ -200,7 +207,8 @@ def export_system2(a, out, rng, s):
         torch.save({"model": {k: v.half() for k, v in unet.state_dict().items()}, "iter": ck["iter"], "log": ck["log"]},
                    out / f"{name}.resume.pt")
         files.append(f"{name}.resume.pt")
-    title = f"System 2 {a.variant} U-Net ({s}x{s}, {a.steps} DDIM steps)"
+    at = f" at timestep offset {a.steps_offset}" if a.steps_offset else ""
+    title = f"System 2 {a.variant} U-Net ({s}x{s}, {a.steps} DDIM steps{at})"
     card(out / f"MODEL_CARD_{name}.md", title, system2_card(a, ck, unet, f, name, a.variant, a.steps, a.prediction, files))
     print("exported", files)
 
@@ -254,6 +262,8 @@ def main():
     ap.add_argument("--system2", help="System-2 checkpoint (.pt)")
     ap.add_argument("--variant", default="teacher", choices=["teacher", "student"])
     ap.add_argument("--steps", type=int, default=C.TEACHER_DDIM_STEPS)
+    ap.add_argument("--steps-offset", type=int, default=0,
+                    help="added to every DDIM timestep; 750 with --steps 1 runs a 4-step student's first step alone")
     ap.add_argument("--prediction", default="epsilon", choices=["epsilon", "v_prediction"])
     ap.add_argument("--name", default="system2_teacher64")
     ap.add_argument("--form", default="fp32", choices=["fp32", "fp16w", "int8w"], help="weights of the main file")

@@ -34,6 +34,7 @@ def main():
     ap.add_argument("--data", required=True, help="dataset roots, comma-separated")
     ap.add_argument("--model", required=True, help="System-2 checkpoint (.pt)")
     ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--steps-offset", type=int, default=0, help="added to every DDIM timestep (the manifest's)")
     ap.add_argument("--every", type=int, default=None, help="frames between forecasts (default: k_frames)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--batch", type=int, default=64)
@@ -48,6 +49,8 @@ def main():
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = {"model": a.model, "iter": ck.get("iter"), "steps": a.steps, "prediction": pred, "signal_scale": scale}
+    if a.steps_offset:
+        settings["steps_offset"] = a.steps_offset
     cj = out / "cache.json"
     if cj.exists() and {k: v for k, v in json.loads(cj.read_text()).items() if k in settings} != settings:
         raise SystemExit(f"{out} holds forecasts of another model or setting ({cj}); use a new --out")
@@ -73,7 +76,8 @@ def main():
             cond = torch.cat([rgb, prev * scale], 1)
             gen = torch.Generator().manual_seed(int(e.meta["seed"]) * 1000 + b)
             with torch.no_grad():
-                x = sample(unet, cond, text.expand(len(fr), -1, -1), a.steps, pred, gen, scale=scale)
+                x = sample(unet, cond, text.expand(len(fr), -1, -1), a.steps, pred, gen, scale=scale,
+                           offset=a.steps_offset)
             flows.append(((x.clamp(-1, 1) + 1) / 2).numpy().astype(np.float16))
         p = out / episode_key(d)
         p.parent.mkdir(parents=True, exist_ok=True)

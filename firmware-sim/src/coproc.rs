@@ -111,9 +111,13 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
             m["role"] == "system2" && m["variant"] == variant && m["size"].as_u64() == Some(SHAPE.width as u64)
         })
     };
-    let (m, steps) = match (find("student"), find("teacher")) {
-        (Some(m), _) => (m, m["steps"].as_u64().map_or(steps, |s| s as usize)),
-        (None, Some(m)) => (m, steps),
+    let (m, steps, steps_offset) = match (find("student"), find("teacher")) {
+        (Some(m), _) => (
+            m,
+            m["steps"].as_u64().map_or(steps, |s| s as usize),
+            m["steps_offset"].as_u64().map_or(Ok(0), u32::try_from).context("manifest `steps_offset` too large")?,
+        ),
+        (None, Some(m)) => (m, steps, 0),
         (None, None) => bail!("{} lists no 64-px system2 student or teacher", path.display()),
     };
     let file = m["file"].as_str().context("model entry without `file`")?;
@@ -122,8 +126,9 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
         _ => Prediction::Epsilon,
     };
     let signal_scale = m["signal_scale"].as_f64().map_or(1.0, |v| v as f32);
-    let desc = format!("{} ({} DDIM steps, signal scale {})", file, steps, signal_scale);
-    Ok((dir.join(file), DdimConfig { steps, prediction: pred, signal_scale, ..Default::default() }, desc))
+    let at = if steps_offset > 0 { format!(" at offset {steps_offset}") } else { String::new() };
+    let desc = format!("{file} ({steps} DDIM steps{at}, signal scale {signal_scale})");
+    Ok((dir.join(file), DdimConfig { steps, steps_offset, prediction: pred, signal_scale, ..Default::default() }, desc))
 }
 
 pub fn tract_system2(path: &std::path::Path, cfg: DdimConfig, bufs: System2Buffers<'static>) -> Result<Model> {

@@ -43,6 +43,11 @@ pub struct ModelEntry {
     /// DDIM steps the model was trained or distilled for (System 2).
     #[serde(default)]
     pub steps: Option<usize>,
+    /// Added to every DDIM timestep (diffusers' `steps_offset`; System 2, absent = 0). A
+    /// student distilled for 4 leading steps (750, 500, 250, 0) run as 1 step at offset 750
+    /// makes one call: its first step's x₀ estimate.
+    #[serde(default)]
+    pub steps_offset: Option<u32>,
     /// `epsilon` or `v_prediction` (System 2).
     #[serde(default)]
     pub prediction: Option<String>,
@@ -68,11 +73,15 @@ impl ModelEntry {
         }
     }
 
-    /// The sampler this System-2 model is run with at `steps` DDIM steps.
-    pub fn ddim(&self, steps: usize) -> Result<DdimConfig> {
+    /// The sampler this System-2 model is run with at `steps` DDIM steps, timesteps shifted by
+    /// `steps_offset`.
+    pub fn ddim(&self, steps: usize, steps_offset: u32) -> Result<DdimConfig> {
         let signal_scale = self.signal_scale.unwrap_or(1.0);
-        let cfg = DdimConfig { steps, prediction: self.prediction()?, signal_scale, ..Default::default() };
-        Ddim::new(cfg).map_err(|e| anyhow::anyhow!("{}: sampler at {steps} steps: {e}", self.name))?;
+        let cfg =
+            DdimConfig { steps, steps_offset, prediction: self.prediction()?, signal_scale, ..Default::default() };
+        Ddim::new(cfg).map_err(|e| {
+            anyhow::anyhow!("{}: sampler at {steps} steps, steps offset {steps_offset}: {e}", self.name)
+        })?;
         Ok(cfg)
     }
 }
@@ -150,7 +159,7 @@ impl Manifest {
             Some(s) if (1..=MAX_DDIM_STEPS).contains(&s) => s,
             s => bail!("{}: step count {s:?} is not in 1..={MAX_DDIM_STEPS}", e.name),
         };
-        e.ddim(steps)?;
+        e.ddim(steps, e.steps_offset.unwrap_or(0))?;
         Ok(e)
     }
 

@@ -79,6 +79,10 @@ pub struct LtmArgs {
     /// DDIM steps; default: the step count the manifest gives the model.
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Added to every DDIM timestep (diffusers' `steps_offset`); default: the manifest's with
+    /// the manifest's step count, 0 with `--steps`.
+    #[arg(long)]
+    pub steps_offset: Option<u32>,
     /// Source of the previous motion.
     #[arg(long, value_enum, default_value_t = PrevFlow::Core)]
     pub prev_flow: PrevFlow,
@@ -211,6 +215,7 @@ pub struct Factory {
     unet: Option<ModelEntry>,
     vit: Option<ModelEntry>,
     steps: usize,
+    steps_offset: u32,
     pool: Mutex<Vec<&'static mut Ctl>>,
     texts: Mutex<HashMap<String, &'static [f16]>>,
     encoder: Mutex<Option<ltm_text::TextEncoder>>,
@@ -237,6 +242,14 @@ impl Factory {
             (None, Some(u)) => u.steps.context("the manifest gives the System-2 model no step count")?,
             (None, None) => 0,
         };
+        let steps_offset = match (args.steps_offset, args.steps, &unet) {
+            (Some(o), _, _) => o,
+            (None, None, Some(u)) => u.steps_offset.unwrap_or(0),
+            _ => 0,
+        };
+        if let Some(u) = &unet {
+            u.ddim(steps, steps_offset)?;
+        }
         if args.k == 0 {
             bail!("--k must be at least 1");
         }
@@ -248,6 +261,7 @@ impl Factory {
             unet,
             vit,
             steps,
+            steps_offset,
             pool: Mutex::new(vec![]),
             texts: Mutex::new(HashMap::new()),
             encoder: Mutex::new(None),
@@ -259,10 +273,16 @@ impl Factory {
         self.steps
     }
 
+    /// What is added to every DDIM timestep.
+    pub fn steps_offset(&self) -> u32 {
+        self.steps_offset
+    }
+
     /// One line describing the models in use.
     pub fn describe(&self) -> String {
         let u = match (&self.unet, self.oracle) {
-            (Some(u), _) => format!("{} ({} DDIM steps)", u.file, self.steps),
+            (Some(u), _) if self.steps_offset == 0 => format!("{} ({} DDIM steps)", u.file, self.steps),
+            (Some(u), _) => format!("{} ({} DDIM steps, offset {})", u.file, self.steps, self.steps_offset),
             (None, true) => "oracle (exact motion of the scripted expert's next k steps)".into(),
             (None, false) => "none".into(),
         };
@@ -301,7 +321,7 @@ impl Factory {
                     .with_context(|| format!("loading System 2 {}", u.path.display()))?;
                 let (ni, no) = System2Buffers::lens(shape);
                 let bufs = System2Buffers { unet_in: leak(f16::ZERO, ni), unet_out: leak(f16::ZERO, no) };
-                let ddim = u.ddim(self.steps)?;
+                let ddim = u.ddim(self.steps, self.steps_offset)?;
                 Sys2Kind::Unet(Box::new(System2::new(net, ddim, bufs)?))
             }
             None if self.oracle => Sys2Kind::Oracle(shape, vec![]),

@@ -8,6 +8,7 @@ fn args(steps: usize, prev_flow: PrevFlow) -> LtmArgs {
     LtmArgs {
         model: "teacher".into(),
         steps: Some(steps),
+        steps_offset: None,
         prev_flow,
         k: 5,
         models: default_models_dir(),
@@ -77,7 +78,17 @@ fn a_tampered_model_file_is_refused() {
 
 #[test]
 fn a_manifest_that_disagrees_with_the_core_contract_is_refused() {
-    let dir = std::env::temp_dir().join(format!("ltm-manifest-contract-{}", std::process::id()));
+    let dir = edited_models("contract", |e| e["contract"]["in_channels"] = serde_json::json!(6));
+    let mut a = args(2, PrevFlow::Zero);
+    a.models = dir.clone();
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("the core expects"), "{e:#}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A copy of `models/trained` whose System-2 entries are edited by `edit`.
+fn edited_models(tag: &str, edit: impl Fn(&mut serde_json::Value)) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ltm-manifest-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = default_models_dir();
     let text = std::fs::read_to_string(src.join("manifest.json")).unwrap();
@@ -85,13 +96,39 @@ fn a_manifest_that_disagrees_with_the_core_contract_is_refused() {
     for e in m["models"].as_array_mut().unwrap() {
         std::fs::copy(src.join(e["file"].as_str().unwrap()), dir.join(e["file"].as_str().unwrap())).unwrap();
         if e["role"] == "system2" {
-            e["contract"]["in_channels"] = serde_json::json!(6);
+            edit(e);
         }
     }
     std::fs::write(dir.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
+    dir
+}
+
+#[test]
+fn the_manifest_steps_offset_is_the_default_and_an_impossible_one_is_refused() {
+    let dir = edited_models("offset", |e| {
+        e["steps"] = serde_json::json!(1);
+        e["steps_offset"] = serde_json::json!(750);
+    });
     let mut a = args(2, PrevFlow::Zero);
     a.models = dir.clone();
+    a.model = "student".into();
+    a.steps = None;
+    let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    assert_eq!((f.steps(), f.steps_offset()), (1, 750));
+    assert!(f.describe().contains("1 DDIM steps, offset 750"), "{}", f.describe());
+    // `--steps` alone means the plain leading schedule
+    a.steps = Some(4);
+    let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    assert_eq!((f.steps(), f.steps_offset()), (4, 0));
+    // 4 steps shifted by 750 would reach timestep 1500
+    a.steps_offset = Some(750);
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
-    assert!(format!("{e:#}").contains("the core expects"), "{e:#}");
+    assert!(format!("{e:#}").contains("4 steps, steps offset 750"), "{e:#}");
+    std::fs::remove_dir_all(&dir).ok();
+    let dir = edited_models("bad-offset", |e| e["steps_offset"] = serde_json::json!(999));
+    a.models = dir.clone();
+    (a.steps, a.steps_offset) = (None, None);
+    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    assert!(format!("{e:#}").contains("steps offset 999"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }

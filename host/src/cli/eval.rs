@@ -87,15 +87,21 @@ pub fn run(a: Args) -> Result<()> {
 fn label(a: &Args, f: &Factory) -> String {
     match Kind::from_policy(&a.policy) {
         Ok(Some(Kind::Sys1Only)) => a.policy.clone(),
-        _ => format!(
-            "{} model={} steps={} prev-flow={:?} k={}",
-            a.policy,
-            a.ltm.model,
-            f.steps(),
-            a.ltm.prev_flow,
-            a.ltm.k
-        )
-        .to_lowercase(),
+        _ => {
+            let offset = match f.steps_offset() {
+                0 => String::new(),
+                o => format!(" steps-offset={o}"),
+            };
+            format!(
+                "{} model={} steps={}{offset} prev-flow={:?} k={}",
+                a.policy,
+                a.ltm.model,
+                f.steps(),
+                a.ltm.prev_flow,
+                a.ltm.k
+            )
+            .to_lowercase()
+        }
     }
 }
 

@@ -128,6 +128,7 @@ fn record(a: RecordArgs) -> Result<()> {
             let args = LtmArgs {
                 model: a.model.clone(),
                 steps: None,
+                steps_offset: None,
                 prev_flow: PrevFlow::Core,
                 k: a.k,
                 models: a.models.clone(),
