@@ -33,6 +33,9 @@ pub struct Args {
     /// DDIM steps (must match what the model was trained or distilled for).
     #[arg(long, default_value_t = config::TEACHER_DDIM_STEPS)]
     pub steps: usize,
+    /// Added to every DDIM timestep (the manifest's `steps_offset`).
+    #[arg(long, default_value_t = 0)]
+    pub steps_offset: u32,
     /// The model predicts v instead of ε.
     #[arg(long)]
     pub v_prediction: bool,
@@ -113,7 +116,13 @@ pub fn run(a: Args) -> Result<()> {
     let (n_in, n_out) = System2Buffers::lens(shape);
     let (mut unet_in, mut unet_out) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
     let prediction = if a.v_prediction { Prediction::VPrediction } else { Prediction::Epsilon };
-    let cfg = DdimConfig { steps: a.steps, prediction, signal_scale: a.signal_scale, ..Default::default() };
+    let cfg = DdimConfig {
+        steps: a.steps,
+        steps_offset: a.steps_offset,
+        prediction,
+        signal_scale: a.signal_scale,
+        ..Default::default()
+    };
     let mut s2 = System2::new(unet, cfg, System2Buffers { unet_in: &mut unet_in, unet_out: &mut unet_out })?;
 
     let mut flow = vec![f16::ZERO; n_out];
