@@ -19,11 +19,14 @@ declare -A E=(
   [ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 0..1"
   [ltm-h_student_1call]="--policy ltm-h --model student --steps 1 --steps-offset 750 $ALL --seeds 0..2"
   [ltm-s_student_1call]="--policy ltm-s --model student --steps 1 --steps-offset 750 $ALL --seeds 0..2"
+  [ltm-h_student_4step]="--policy ltm-h --model student --steps 4 $ALL --seeds 0..2"
+  [ltm-s_student_4step]="--policy ltm-s --model student --steps 4 $ALL --seeds 0..2"
   [ltm-h_student_1call_k5]="--policy ltm-h --model student --steps 1 --steps-offset 750 --k 5 $ALL --seeds 0..2"
+  [ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 0..1"
   [ltm-h_teacher25]="--policy ltm-h --model teacher --steps 25 --tasks button-top,drawer-close,pick-blue,door-close --cameras top --seeds 0..2"
 )
 names=("$@")
-[ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_student_1call ltm-s_student_1call ltm-h_student_1call_k5 ltm-h_teacher25)
+[ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_student_1call ltm-s_student_1call ltm-h_student_4step ltm-s_student_4step ltm-h_student_1call_k5 ltm-h_teacher4 ltm-h_teacher25)
 for n in "${names[@]}"; do
   # shellcheck disable=SC2086
   run "$n" ${E[$n]}
