@@ -41,10 +41,15 @@ PX_PER_UNIT = C.MOTION_RANGE  # model-space flow · MOTION_RANGE · side = pixel
 def leading(steps, offset=0):
     """The DDIM timesteps of `steps` steps, leading spacing, each + `offset` (diffusers'
     `steps_offset`; core `Ddim`)."""
+    if steps < 1 or offset < 0:
+        raise ValueError(f"DDIM schedule needs steps >= 1 and offset >= 0, got {steps} steps at offset {offset}")
     ratio = C.TRAIN_TIMESTEPS // steps
     ts = [i * ratio + offset for i in range(steps)][::-1]
     if ts[0] >= C.TRAIN_TIMESTEPS:
         raise ValueError(f"{steps} steps at offset {offset} reach timestep {ts[0]} >= {C.TRAIN_TIMESTEPS}")
+    if offset >= ratio:
+        # the core (and diffusers) would step the last timestep to t - ratio, not to alpha = 1
+        raise ValueError(f"{steps} steps at offset {offset}: an offset of {ratio} or more is not supported here")
     return ts
 
 
@@ -187,8 +192,9 @@ def main():
         have = set(leading(ik["steps"], ik.get("steps_offset", 0))) if ik.get("steps") else set()
         want = leading(a.steps, a.steps_offset)
         if ik.get("prediction") != "v_prediction" or not set(want) <= have or abs(T.signal_scale(ik) - S) > 1e-9:
-            raise SystemExit(f"--init {a.init}: not a v-prediction student at signal scale {S} trained at the "
-                             f"timesteps {want}")
+            raise SystemExit(f"--init {a.init}: need a v-prediction student at signal scale {S} trained at the "
+                             f"timesteps {want}; it is {ik.get('prediction')} at scale {T.signal_scale(ik)}, "
+                             f"timesteps {sorted(have, reverse=True)}")
         student.load_state_dict(T.float_weights(ik))
         print(f"student weights from {a.init}", flush=True)
     opt = torch.optim.AdamW(student.parameters(), lr=a.lr, weight_decay=1e-4)
@@ -217,7 +223,8 @@ def main():
         base = {
             "teacher_25_epe_px": epe(sample(teacher, vcond, vtext, 25, "epsilon", g, scale=S), vtgt, side),
             f"teacher_{a.steps}_epe_px": epe(sample(teacher, vcond, vtext, a.steps, "epsilon",
-                                                    torch.Generator().manual_seed(7), scale=S), vtgt, side),
+                                                    torch.Generator().manual_seed(7), scale=S,
+                                                    offset=a.steps_offset), vtgt, side),
             "zero_motion_epe_px": epe(torch.zeros_like(vtgt), vtgt, side),
         }
         print(f"baselines: {base}", flush=True)

@@ -3,7 +3,8 @@
 Run:  models/.venv/bin/python models/export_trained.py --system2 models/runs/system2/ckpt.pt \
           --variant teacher --steps 25 --form fp16w --resume-copy
       models/.venv/bin/python models/export_trained.py --system2 models/runs/student/ckpt.pt \
-          --variant student --steps 4 --prediction v_prediction --name system2_student64 --quant int8w
+          --variant student --steps 2 --steps-offset 250 --prediction v_prediction --name system2_student64 \
+          --quant int8w   (the shipped schedule: 2 of the 4 distilled steps, 750 -> 250)
       models/.venv/bin/python models/export_trained.py --system1 models/runs/system1/ckpt.pt
 Writes models/trained/<name>.onnx, <name>_golden_*.npy, MODEL_CARD_<name>.md, registers each
 file in manifest.json (which the host reads and checks), and optionally fp16 weights to resume
@@ -177,6 +178,12 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
 
 def export_system2(a, out, rng, s):
     ck = torch.load(a.system2, map_location="cpu")
+    want = leading(a.steps, a.steps_offset)  # a named error for an impossible schedule, before anything is written
+    if ck.get("steps"):
+        have = leading(ck["steps"], ck.get("steps_offset", 0))
+        if not set(want) <= set(have):
+            raise SystemExit(f"{a.system2}: trained at timesteps {have}; --steps {a.steps} --steps-offset "
+                             f"{a.steps_offset} would run it at {want}")
     unet = N.make_unet(s)
     unet.load_state_dict(T.float_weights(ck))
     m = N.UnetContract(unet).eval()

@@ -34,7 +34,7 @@ def main():
     ap.add_argument("--data", required=True, help="dataset roots, comma-separated")
     ap.add_argument("--model", required=True, help="System-2 checkpoint (.pt)")
     ap.add_argument("--steps", type=int, default=4)
-    ap.add_argument("--steps-offset", type=int, default=0, help="added to every DDIM timestep (the manifest's)")
+    ap.add_argument("--steps-offset", type=int, default=0, help="added to every DDIM timestep (the shipped student: --steps 2 --steps-offset 250)")
     ap.add_argument("--every", type=int, default=None, help="frames between forecasts (default: k_frames)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--batch", type=int, default=64)
@@ -48,11 +48,11 @@ def main():
     pred, scale = ck.get("prediction", "epsilon"), T.signal_scale(ck)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = {"model": a.model, "iter": ck.get("iter"), "steps": a.steps, "prediction": pred, "signal_scale": scale}
-    if a.steps_offset:
-        settings["steps_offset"] = a.steps_offset
+    settings = {"model": a.model, "iter": ck.get("iter"), "steps": a.steps, "steps_offset": a.steps_offset,
+                "prediction": pred, "signal_scale": scale}
     cj = out / "cache.json"
-    if cj.exists() and {k: v for k, v in json.loads(cj.read_text()).items() if k in settings} != settings:
+    stored = json.loads(cj.read_text()) if cj.exists() else None
+    if stored is not None and {k: stored.get(k, 0 if k == "steps_offset" else None) for k in settings} != settings:
         raise SystemExit(f"{out} holds forecasts of another model or setting ({cj}); use a new --out")
     cj.write_text(json.dumps(settings, indent=1) + "\n")
     lo, hi = (int(x) for x in a.seeds.split("..")) if a.seeds else (0, 1 << 30)

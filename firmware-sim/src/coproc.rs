@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use half::f16;
 use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
-use ltm_core::ddim::{DdimConfig, Prediction};
+use ltm_core::ddim::{Ddim, DdimConfig, Prediction};
 use ltm_core::model::Denoiser;
 use ltm_core::motion;
 use ltm_core::system2::{System2, System2Buffers};
@@ -111,11 +111,18 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
             m["role"] == "system2" && m["variant"] == variant && m["size"].as_u64() == Some(SHAPE.width as u64)
         })
     };
+    // an absent field is the default; a present one must be a non-negative integer
+    let uint = |m: &serde_json::Value, key: &str| -> Result<Option<u64>> {
+        match &m[key] {
+            serde_json::Value::Null => Ok(None),
+            x => x.as_u64().map(Some).with_context(|| format!("{}: `{key}` is {x}, not a count", path.display())),
+        }
+    };
     let (m, steps, steps_offset) = match (find("student"), find("teacher")) {
         (Some(m), _) => (
             m,
-            m["steps"].as_u64().map_or(steps, |s| s as usize),
-            m["steps_offset"].as_u64().map_or(Ok(0), u32::try_from).context("manifest `steps_offset` too large")?,
+            uint(m, "steps")?.map_or(Ok(steps), usize::try_from)?,
+            uint(m, "steps_offset")?.map_or(Ok(0), u32::try_from).context("manifest `steps_offset` too large")?,
         ),
         (None, Some(m)) => (m, steps, 0),
         (None, None) => bail!("{} lists no 64-px system2 student or teacher", path.display()),
@@ -128,7 +135,9 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
     let signal_scale = m["signal_scale"].as_f64().map_or(1.0, |v| v as f32);
     let at = if steps_offset > 0 { format!(" at offset {steps_offset}") } else { String::new() };
     let desc = format!("{file} ({steps} DDIM steps{at}, signal scale {signal_scale})");
-    Ok((dir.join(file), DdimConfig { steps, steps_offset, prediction: pred, signal_scale, ..Default::default() }, desc))
+    let cfg = DdimConfig { steps, steps_offset, prediction: pred, signal_scale, ..Default::default() };
+    Ddim::new(cfg).with_context(|| format!("{}: {file} at {steps} DDIM steps{at}", path.display()))?;
+    Ok((dir.join(file), cfg, desc))
 }
 
 pub fn tract_system2(path: &std::path::Path, cfg: DdimConfig, bufs: System2Buffers<'static>) -> Result<Model> {
@@ -236,5 +245,39 @@ impl Coproc {
             }
         };
         self.pending = Some((seq, now + ticks.max(1)));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest_with(tag: &str, student: serde_json::Value) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("ltm-fw-manifest-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = serde_json::json!({ "models": [student] });
+        std::fs::write(dir.join("manifest.json"), m.to_string()).unwrap();
+        dir
+    }
+
+    fn student(steps: serde_json::Value, offset: serde_json::Value) -> serde_json::Value {
+        serde_json::json!({ "role": "system2", "variant": "student", "size": SHAPE.width, "file": "s.onnx",
+            "steps": steps, "steps_offset": offset, "prediction": "v_prediction", "signal_scale": 8.0 })
+    }
+
+    #[test]
+    fn the_manifest_schedule_is_read_and_checked() {
+        let dir = manifest_with("ok", student(2.into(), 250.into()));
+        let (_, cfg, desc) = pick_model(&dir, 4).unwrap();
+        assert_eq!((cfg.steps, cfg.steps_offset, cfg.prediction), (2, 250, Prediction::VPrediction));
+        assert!(desc.contains("2 DDIM steps at offset 250"), "{desc}");
+        for (tag, steps, offset, want) in [
+            ("past", 4, serde_json::json!(750), "steps_offset pushes a timestep"),
+            ("negative", 2, serde_json::json!(-250), "not a count"),
+        ] {
+            let dir = manifest_with(tag, student(steps.into(), offset));
+            let e = pick_model(&dir, 4).unwrap_err();
+            assert!(format!("{e:#}").contains(want), "{tag}: {e:#}");
+        }
     }
 }

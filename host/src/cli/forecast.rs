@@ -33,7 +33,8 @@ pub struct Args {
     /// DDIM steps (must match what the model was trained or distilled for).
     #[arg(long, default_value_t = config::TEACHER_DDIM_STEPS)]
     pub steps: usize,
-    /// Added to every DDIM timestep (the manifest's `steps_offset`).
+    /// Added to every DDIM timestep (diffusers' `steps_offset`; the shipped student: `--steps 2
+    /// --steps-offset 250`).
     #[arg(long, default_value_t = 0)]
     pub steps_offset: u32,
     /// The model predicts v instead of ε.
