@@ -54,21 +54,23 @@ fn system2_forecast_64(c: &mut Criterion) {
     let text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let mut g = c.benchmark_group("system2_forecast_64");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
-    for steps in [1usize, 4, 25] {
+    // 2@250: the shipped student's schedule (750 → 250); the offset changes no cost, only the timesteps
+    for (steps, offset) in [(1usize, 0u32), (2, 250), (4, 0), (25, 0)] {
         let unet = match TractUnet::load(repo().join("models/trained/system2_teacher64.onnx"), shape) {
             Ok(u) => u,
             Err(e) => panic!("{e}"),
         };
         let (n_in, n_out) = System2Buffers::lens(shape);
         let (mut a, mut bb) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
-        let cfg = DdimConfig { steps, ..Default::default() };
+        let cfg = DdimConfig { steps, steps_offset: offset, ..Default::default() };
         let Ok(mut s2) = System2::new(unet, cfg, System2Buffers { unet_in: &mut a, unet_out: &mut bb }) else {
             panic!("system2 init")
         };
         let mut flow = vec![f16::ZERO; n_out];
         // one forecast = one flow field of H·W pixels
         g.throughput(Throughput::Elements(shape.pixels() as u64));
-        g.bench_with_input(BenchmarkId::new("steps", steps), &steps, |b, _| {
+        let id = if offset == 0 { steps.to_string() } else { format!("{steps}@{offset}") };
+        g.bench_with_input(BenchmarkId::new("steps", id), &steps, |b, _| {
             b.iter(|| s2.forecast(black_box(&f), None, &text, 0, &mut flow))
         });
     }
