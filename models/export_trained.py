@@ -89,7 +89,10 @@ def data_lines(data):
         solved = sum(e["success"] for e in eps)
         if acted:
             who = next(iter(acted)).split() if len(acted) == 1 else []
-            pm = f"--policy {who[0]} --model {who[1]}" if len(who) == 2 else "--policy P --model M"
+            # "POLICY MODEL [steps=N] [steps-offset=O]", as host sim record names the acting policy
+            flags = [f"--{k} {v}" for k, _, v in (w.partition("=") for w in who[2:])]
+            pm = (" ".join([f"--policy {who[0]} --model {who[1]}"] + flags) if len(who) >= 2
+                  and all("=" in w for w in who[2:]) else "--policy P --model M")
             out.append(f"- data `{r}`: {len(eps)} expert-relabelled episodes (DAgger) of `{', '.join(sorted(acted))}` "
                        f"acting, seeds {seeds[0]}-{seeds[-1]}, {solved} solved by it; recorded with `host sim record "
                        f"--out models/{r.removeprefix('models/')} {pm} --seeds {seeds[0]}..{seeds[-1] + 1}` (host/sim/DATASET.md)")

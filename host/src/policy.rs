@@ -242,10 +242,12 @@ impl Factory {
             (None, Some(u)) => u.steps.context("the manifest gives the System-2 model no step count")?,
             (None, None) => 0,
         };
+        // no U-Net (oracle, sys1-only): no sampler, so no offset either
         let steps_offset = match (args.steps_offset, args.steps, &unet) {
+            (_, _, None) => 0,
             (Some(o), _, _) => o,
             (None, None, Some(u)) => u.steps_offset.unwrap_or(0),
-            _ => 0,
+            (None, Some(_), Some(_)) => 0,
         };
         if let Some(u) = &unet {
             u.ddim(steps, steps_offset)?;
@@ -276,6 +278,14 @@ impl Factory {
     /// What is added to every DDIM timestep.
     pub fn steps_offset(&self) -> u32 {
         self.steps_offset
+    }
+
+    /// The System-2 sampler schedule (`steps=2 steps-offset=250`), when a U-Net runs.
+    pub fn schedule(&self) -> Option<String> {
+        self.unet.as_ref().map(|_| match self.steps_offset {
+            0 => format!("steps={}", self.steps),
+            o => format!("steps={} steps-offset={o}", self.steps),
+        })
     }
 
     /// One line describing the models in use.

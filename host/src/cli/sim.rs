@@ -49,7 +49,7 @@ pub enum Cmd {
     Tasks,
     /// Record expert episodes as a dataset (RGB, depth, segmentation, actions, instruction,
     /// camera matrices, ground-truth pixel motion). Resumable: rerun to finish.
-    Record(RecordArgs),
+    Record(Box<RecordArgs>),
 }
 
 /// Arguments of `host sim record`.
@@ -81,6 +81,13 @@ pub struct RecordArgs {
     /// System-2 model of a learned policy: a manifest variant, or `oracle`.
     #[arg(long, default_value = "student")]
     pub model: String,
+    /// DDIM steps of a learned policy's System 2; default: the manifest's.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Added to every DDIM timestep; default: the manifest's with its step count, 0 with
+    /// `--steps`.
+    #[arg(long)]
+    pub steps_offset: Option<u32>,
     /// Folder with `manifest.json` and the exported models (learned policies).
     #[arg(long, default_value_os_t = crate::policy::default_models_dir())]
     pub models: PathBuf,
@@ -93,7 +100,7 @@ pub fn run(a: Args) -> Result<()> {
             list();
             Ok(())
         }
-        Cmd::Record(r) => record(r),
+        Cmd::Record(r) => record(*r),
     }
 }
 
@@ -127,8 +134,8 @@ fn record(a: RecordArgs) -> Result<()> {
         Some(kind) => {
             let args = LtmArgs {
                 model: a.model.clone(),
-                steps: None,
-                steps_offset: None,
+                steps: a.steps,
+                steps_offset: a.steps_offset,
                 prev_flow: PrevFlow::Core,
                 k: a.k,
                 models: a.models.clone(),
@@ -139,7 +146,11 @@ fn record(a: RecordArgs) -> Result<()> {
             Some(f)
         }
     };
-    let name = format!("{} {}", a.policy, a.model);
+    // the acting policy as meta.json names it, with its System-2 schedule
+    let name = match factory.as_ref().and_then(Factory::schedule) {
+        Some(sched) => format!("{} {} {sched}", a.policy, a.model),
+        None => format!("{} {}", a.policy, a.model),
+    };
     let mut make = |t: Task, c: &'static str, s: u64| -> Result<Box<dyn Policy + '_>> {
         let f = factory.as_ref().context("no policy factory")?;
         Ok(Box::new(f.policy(t, c, s)?))
