@@ -53,6 +53,12 @@ def leading(steps, offset=0):
     return ts
 
 
+def trained_timesteps(ck):
+    """The timesteps a student checkpoint was trained at (its `steps` and `steps_offset`); empty
+    for a checkpoint that records no step count (a teacher, trained at every timestep)."""
+    return leading(ck["steps"], ck.get("steps_offset", 0)) if ck.get("steps") else []
+
+
 def a_of(t):
     """ᾱ_t as a [B,1,1,1] tensor; t = -1 is the final ᾱ = 1 (set_alpha_to_one)."""
     t = torch.as_tensor(t)
@@ -189,7 +195,7 @@ def main():
     student.load_state_dict(teacher.state_dict())
     if a.init:
         ik = torch.load(a.init, map_location="cpu")
-        have = set(leading(ik["steps"], ik.get("steps_offset", 0))) if ik.get("steps") else set()
+        have = set(trained_timesteps(ik))
         want = leading(a.steps, a.steps_offset)
         if ik.get("prediction") != "v_prediction" or not set(want) <= have or abs(T.signal_scale(ik) - S) > 1e-9:
             raise SystemExit(f"--init {a.init}: need a v-prediction student at signal scale {S} trained at the "

@@ -23,7 +23,7 @@ import ltm_contract as C
 import ltm_nets as N
 import ltm_train as T
 import quantize
-from distill_system2 import leading
+from distill_system2 import leading, trained_timesteps
 from export_probe import export, golden
 
 OUT = pathlib.Path(__file__).parent / "trained"
@@ -182,11 +182,10 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
 def export_system2(a, out, rng, s):
     ck = torch.load(a.system2, map_location="cpu")
     want = leading(a.steps, a.steps_offset)  # a named error for an impossible schedule, before anything is written
-    if ck.get("steps"):
-        have = leading(ck["steps"], ck.get("steps_offset", 0))
-        if not set(want) <= set(have):
-            raise SystemExit(f"{a.system2}: trained at timesteps {have}; --steps {a.steps} --steps-offset "
-                             f"{a.steps_offset} would run it at {want}")
+    have = trained_timesteps(ck)
+    if have and not set(want) <= set(have):
+        raise SystemExit(f"{a.system2}: trained at timesteps {have}; --steps {a.steps} --steps-offset "
+                         f"{a.steps_offset} would run it at {want}")
     unet = N.make_unet(s)
     unet.load_state_dict(T.float_weights(ck))
     m = N.UnetContract(unet).eval()

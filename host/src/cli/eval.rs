@@ -88,19 +88,10 @@ fn label(a: &Args, f: &Factory) -> String {
     match Kind::from_policy(&a.policy) {
         Ok(Some(Kind::Sys1Only)) => a.policy.clone(),
         _ => {
-            let offset = match f.steps_offset() {
-                0 => String::new(),
-                o => format!(" steps-offset={o}"),
-            };
-            format!(
-                "{} model={} steps={}{offset} prev-flow={:?} k={}",
-                a.policy,
-                a.ltm.model,
-                f.steps(),
-                a.ltm.prev_flow,
-                a.ltm.k
-            )
-            .to_lowercase()
+            // without a U-Net (oracle) the label still names the step count, 0
+            let schedule = f.schedule().unwrap_or_else(|| format!("steps={}", f.steps()));
+            format!("{} model={} {schedule} prev-flow={:?} k={}", a.policy, a.ltm.model, a.ltm.prev_flow, a.ltm.k)
+                .to_lowercase()
         }
     }
 }
