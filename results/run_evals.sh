@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
 # The closed-loop numbers in README.md: every table there comes from one line below.
 # Held-out seeds (training used seeds >= 5). Each line writes results/<name>.{json,md}.
-#   bash results/run_evals.sh [names...]      (default: all)
+#   bash results/run_evals.sh [names...]      (default: all but the grid/ rows)
+# The grid/ rows are the 25-seed grid (900 episodes each; ~1 h or more of both cores for a learned policy).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
-run() { local name=$1; shift; echo "== $name: $*"; $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"; }
+# grid/ rows keep an episode log (results/grid/NAME.jsonl): a stopped run resumes where it was
+run() {
+  local name=$1; shift; echo "== $name: $*"
+  local log=(); [[ $name == grid/* ]] && log=(--log "results/$name.jsonl")
+  $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" "${log[@]}" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"
+}
 declare -A E=(
   [expert]="--policy expert $ALL --seeds 0..2"
   [ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 0..2"
@@ -23,6 +29,13 @@ declare -A E=(
   [ltm-s_student_4step]="--policy ltm-s --model student --steps 4 $ALL --seeds 0..2"
   [ltm-h_student_1call_k5]="--policy ltm-h --model student --steps 1 --steps-offset 750 --k 5 $ALL --seeds 0..2"
   [ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 0..1"
+  # the 25-seed grid (seeds 100..124: never in any training root); results/grid/, not in the default list
+  [grid/expert]="--policy expert $ALL --seeds 100..125"
+  [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
+  [grid/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 100..125"
+  [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
+  [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
+  [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"
   [ltm-h_teacher25]="--policy ltm-h --model teacher --steps 25 --tasks button-top,drawer-close,pick-blue,door-close --cameras top --seeds 0..2"
 )
 names=("$@")

@@ -388,6 +388,7 @@ impl Factory {
             instruction: None,
             shadow: self.oracle.then(|| ltm_sim::Expert::new(task)),
             forecasts: vec![],
+            trace: vec![],
             stats: PolicyStats::default(),
         })
     }
@@ -424,7 +425,59 @@ pub struct LtmPolicy<'f> {
     shadow: Option<ltm_sim::Expert>,
     /// `(control step, encoded forecast)` of every System-2 call, when recording.
     pub forecasts: Vec<(usize, Vec<f16>)>,
+    /// One line per System-2 call and per early-replan request, when recording.
+    pub trace: Vec<TraceEvent>,
     stats: PolicyStats,
+}
+
+/// What `host run --trace` logs: a System-2 call with the plan LTM-H made of it, or System 1's
+/// request for an early forecast.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TraceEvent {
+    /// Control step.
+    pub step: usize,
+    /// `forecast` or `replan`.
+    pub event: &'static str,
+    /// End effector at this step (world, m).
+    pub ee: [f32; 3],
+    /// Steps since the forecast in use.
+    pub j: usize,
+    /// Why System 1 asked for a new forecast (`replan` events).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replan: Option<String>,
+    /// LTM-H's plan of this forecast (`forecast` events of LTM-H).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<TracePlan>,
+}
+
+/// The parts of an LTM-H [`ltm_core::ltm_h::Plan`] worth reading in a log.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TracePlan {
+    /// Gripper, Object or Hold.
+    pub source: String,
+    /// End-effector subgoal (world, m).
+    pub subgoal: [f32; 3],
+    /// +1 close, −1 open.
+    pub grip: f32,
+    /// Gripper fit inliers / points, when the gripper was fitted.
+    pub gripper_inliers: Option<usize>,
+    /// Finger gap now and at the end of the forecast (m).
+    pub finger_gap: Option<[f32; 2]>,
+    /// The most-moving object: id, how far it moves (m), distance to the hand (m).
+    pub object: Option<(i32, f32, f32)>,
+}
+
+impl TracePlan {
+    fn of(p: &ltm_core::ltm_h::Plan) -> Self {
+        TracePlan {
+            source: format!("{:?}", p.source),
+            subgoal: p.subgoal.to_array(),
+            grip: p.grip,
+            gripper_inliers: p.gripper.map(|g| g.inliers),
+            finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
+            object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
+        }
+    }
 }
 
 impl Drop for LtmPolicy<'_> {
@@ -515,7 +568,19 @@ impl Policy for LtmPolicy<'_> {
             }
             if self.record {
                 self.forecasts.push((step, ctl.forecast().to_vec()));
+                let plan = ctl.system1_mut().hand.as_ref().and_then(|h| h.last_plan()).map(TracePlan::of);
+                self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, replan: None, plan });
             }
+        }
+        if let (true, Some(r)) = (self.record, d.replan) {
+            self.trace.push(TraceEvent {
+                step,
+                event: "replan",
+                ee: obs.ee,
+                j: d.j,
+                replan: Some(format!("{r:?}")),
+                plan: None,
+            });
         }
         if let Some(f) = d.fault {
             let detail = match &ctl.system2().kind {

@@ -132,3 +132,32 @@ fn the_manifest_steps_offset_is_the_default_and_an_impossible_one_is_refused() {
     assert!(format!("{e:#}").contains("steps offset 999"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
+    let a = args(2, PrevFlow::Core);
+    let factory = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    let (task, seed) = (Task::PickRed, 4);
+    let mut env = Env::new(task, seed).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let mut p = factory.policy(task, "corner_right", seed).unwrap();
+    p.record_forecasts();
+    for _ in 0..16 {
+        let f = r.render(env.data_mut(), cam).unwrap();
+        let act = p.act(&env, Some(&f)).unwrap();
+        env.step(act);
+    }
+    let calls = p.stats().unwrap().system2_ms.len();
+    let forecasts: Vec<_> = p.trace.iter().filter(|e| e.event == "forecast").collect();
+    assert_eq!(forecasts.len(), calls);
+    assert_eq!(forecasts.len(), p.forecasts.len());
+    for (e, (step, _)) in forecasts.iter().zip(&p.forecasts) {
+        assert_eq!(e.step, *step);
+        let plan = e.plan.as_ref().expect("LTM-H plans every forecast");
+        assert!(plan.subgoal.iter().all(|v| v.is_finite()) && plan.grip.abs() == 1.0, "{plan:?}");
+    }
+    assert!(p.trace.iter().filter(|e| e.event == "replan").all(|e| e.replan.is_some() && e.plan.is_none()));
+    let line = serde_json::to_string(forecasts[0]).unwrap();
+    assert!(line.contains("\"source\"") && line.contains("\"subgoal\""), "{line}");
+}

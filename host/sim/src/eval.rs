@@ -4,7 +4,11 @@
 //! policy needs frames, renderer), and results are sorted by (task, camera, seed) before
 //! they are aggregated, so the report is the same for any number of threads.
 
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
 use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
@@ -17,6 +21,8 @@ use crate::tasks::{ALL_TASKS, Task};
 
 /// Format tag of the JSON report.
 pub const EVAL_FORMAT: &str = "ltm-sim-eval/1";
+/// Format tag of the first line of an episode log ([`EvalConfig::log`]).
+pub const LOG_FORMAT: &str = "ltm-sim-eval-log/1";
 
 /// Parses seeds: `A..B` (B excluded), `A..=B`, a single number, or a comma-separated list.
 pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
@@ -171,6 +177,69 @@ pub struct EvalConfig {
     pub threads: Option<usize>,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Episode log (JSON lines): every finished episode is appended and flushed at once, and
+    /// the episodes already in it are not played again, so a long evaluation that is stopped
+    /// resumes where it was. Its first line names the policy and image size; a log of another
+    /// policy or size is refused.
+    pub log: Option<PathBuf>,
+}
+
+/// The first line of an episode log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct LogHeader {
+    format: String,
+    policy: String,
+    size: usize,
+}
+
+/// Reads the episode log at `path` (if it exists), keeps its complete lines, checks its header
+/// against `cfg` and rewrites it with only those lines (a line cut off by a stop is dropped);
+/// returns the episodes it holds and the log open for appending.
+fn open_log(path: &Path, cfg: &EvalConfig) -> Result<(Vec<EpisodeResult>, BufWriter<File>)> {
+    let header = LogHeader { format: LOG_FORMAT.into(), policy: cfg.policy.clone(), size: cfg.size };
+    let mut done = vec![];
+    if path.exists() {
+        let text = fs::read_to_string(path).with_context(|| format!("reading the episode log {}", path.display()))?;
+        // only newline-terminated lines were written whole
+        let whole = text.rfind('\n').map_or("", |i| &text[..i]);
+        let mut lines = whole.lines();
+        if let Some(first) = lines.next() {
+            let h: LogHeader = serde_json::from_str(first)
+                .with_context(|| format!("{}: the first line is not an episode-log header", path.display()))?;
+            if h != header {
+                bail!(
+                    "{}: the log is of policy {:?} at size {} ({}), this evaluation is {:?} at size {}: use another --log file",
+                    path.display(),
+                    h.policy,
+                    h.size,
+                    h.format,
+                    header.policy,
+                    header.size
+                );
+            }
+        }
+        for (i, l) in lines.enumerate() {
+            let e: EpisodeResult = serde_json::from_str(l)
+                .with_context(|| format!("{}: line {} is not an episode result", path.display(), i + 2))?;
+            done.push(e);
+        }
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    // rewrite through a temporary file so a stop now loses nothing
+    let tmp = path.with_extension("jsonl.tmp");
+    {
+        let mut w = BufWriter::new(File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?);
+        writeln!(w, "{}", serde_json::to_string(&header)?)?;
+        for e in &done {
+            writeln!(w, "{}", serde_json::to_string(e)?)?;
+        }
+        w.flush().with_context(|| format!("writing {}", tmp.display()))?;
+    }
+    fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    let f = fs::OpenOptions::new().append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
+    Ok((done, BufWriter::new(f)))
 }
 
 fn one<P: Policy>(task: Task, camera: &'static str, seed: u64, size: usize, policy: Result<P>) -> EpisodeResult {
@@ -221,11 +290,26 @@ where
     F: Fn(Task, &'static str, u64) -> Result<P> + Sync,
 {
     init_mujoco();
+    let (mut done, log) = match &cfg.log {
+        Some(p) => {
+            let (d, w) = open_log(p, cfg)?;
+            (d, Some(Mutex::new(w)))
+        }
+        None => (vec![], None),
+    };
+    // a logged episode outside this selection stays in the log but not in this report
+    done.retain(|e| {
+        cfg.tasks.iter().any(|t| t.name() == e.task)
+            && cfg.cameras.contains(&e.camera.as_str())
+            && cfg.seeds.contains(&e.seed)
+    });
     let mut jobs = vec![];
     for &t in &cfg.tasks {
         for &c in &cfg.cameras {
             for &s in &cfg.seeds {
-                jobs.push((t, c, s));
+                if !done.iter().any(|e| e.task == t.name() && e.camera == c && e.seed == s) {
+                    jobs.push((t, c, s));
+                }
             }
         }
     }
@@ -233,10 +317,10 @@ where
         .num_threads(cfg.threads.unwrap_or(0))
         .build()
         .context("starting worker threads")?;
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let total = jobs.len();
+    let counter = std::sync::atomic::AtomicUsize::new(done.len());
+    let total = jobs.len() + done.len();
     let tick = || {
-        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let n = counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         if cfg.progress {
             let bar = "#".repeat(30 * n / total.max(1));
             eprint!("\r[{bar:<30}] {n}/{total} episodes");
@@ -245,15 +329,24 @@ where
             }
         }
     };
-    let mut episodes: Vec<EpisodeResult> = pool.install(|| {
+    let new: Vec<Result<EpisodeResult>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(t, c, s)| {
                 let r = one(t, c, s, cfg.size, make_policy(t, c, s));
+                if let Some(w) = &log {
+                    let mut w = w.lock().map_err(|_| anyhow::anyhow!("episode log poisoned"))?;
+                    writeln!(w, "{}", serde_json::to_string(&r)?)?;
+                    w.flush().context("writing the episode log")?;
+                }
                 tick();
-                r
+                Ok(r)
             })
             .collect()
     });
+    let mut episodes = done;
+    for r in new {
+        episodes.push(r?);
+    }
     let order = |e: &EpisodeResult| {
         let t = ALL_TASKS.iter().position(|t| t.name() == e.task).unwrap_or(usize::MAX);
         let c = CAMERAS.iter().position(|c| *c == e.camera).unwrap_or(usize::MAX);

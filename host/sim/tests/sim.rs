@@ -256,6 +256,7 @@ fn eval_report_does_not_depend_on_the_thread_count() {
         size: 64,
         threads: Some(threads),
         progress: false,
+        log: None,
     };
     let one = evaluate(&cfg(1), |t, _, _| Ok(Expert::new(t))).unwrap();
     let two = evaluate(&cfg(2), |t, _, _| Ok(Expert::new(t))).unwrap();
@@ -268,6 +269,50 @@ fn eval_report_does_not_depend_on_the_thread_count() {
     let json: serde_json::Value = serde_json::from_str(&one.to_json().unwrap()).unwrap();
     assert_eq!(json["format"], "ltm-sim-eval/1");
     assert_eq!(json["cells"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn an_eval_with_a_log_resumes_where_it_stopped_and_refuses_another_policys_log() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    use ltm_sim::eval::{EvalConfig, evaluate};
+    let dir = std::env::temp_dir().join(format!("ltm_eval_log_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let log = dir.join("push.jsonl");
+    let cfg = |seeds: Vec<u64>, log: Option<std::path::PathBuf>| EvalConfig {
+        policy: "expert".into(),
+        tasks: vec![Task::Push, Task::ButtonTop],
+        cameras: vec!["top"],
+        seeds,
+        size: 64,
+        threads: Some(2),
+        progress: false,
+        log,
+    };
+    let played = AtomicUsize::new(0);
+    let make = |t, _, _| {
+        played.fetch_add(1, Ordering::Relaxed);
+        Ok(Expert::new(t))
+    };
+    let first = evaluate(&cfg(vec![0, 1], Some(log.clone())), make).unwrap();
+    assert_eq!((first.episodes.len(), played.load(Ordering::Relaxed)), (4, 4));
+    // a stop in the middle of a line leaves a partial last line: it is dropped, not misread
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(text.lines().count(), 5, "a header and four episodes:\n{text}");
+    text.push_str("{\"task\":\"push\",\"cam");
+    std::fs::write(&log, text).unwrap();
+    played.store(0, Ordering::Relaxed);
+    let resumed = evaluate(&cfg(vec![0, 1, 2], Some(log.clone())), make).unwrap();
+    assert_eq!(played.load(Ordering::Relaxed), 2, "only seed 2 of both tasks is played");
+    let fresh = evaluate(&cfg(vec![0, 1, 2], None), |t, _, _| Ok(Expert::new(t))).unwrap();
+    assert_eq!(resumed, fresh);
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 7);
+    // a log of another policy is refused, naming both
+    let mut other = cfg(vec![0], Some(log.clone()));
+    other.policy = "ltm-h model=student".into();
+    let e = format!("{:#}", evaluate(&other, |t, _, _| Ok(Expert::new(t))).unwrap_err());
+    assert!(e.contains("\"expert\"") && e.contains("ltm-h model=student") && e.contains("push.jsonl"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

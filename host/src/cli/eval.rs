@@ -36,6 +36,11 @@ pub struct Args {
     /// Also write the Markdown table here.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// Episode log (JSON lines): each finished episode is appended at once, and the episodes
+    /// already in the file are not played again, so a stopped evaluation resumes where it
+    /// was. A log of another policy label or image size is refused.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
 }
 
 /// Runs `host eval`.
@@ -50,14 +55,19 @@ pub fn run(a: Args) -> Result<()> {
         size: a.size,
         threads: a.threads,
         progress: true,
+        log: None,
     };
     let start = std::time::Instant::now();
     let report = match kind {
-        None => evaluate(&cfg, |t, _, _| Ok(Expert::new(t)))?,
+        None => {
+            cfg.log = a.log.clone();
+            evaluate(&cfg, |t, _, _| Ok(Expert::new(t)))?
+        }
         Some(kind) => {
             let factory = Factory::new(kind, &a.ltm, a.size)?;
             println!("{}", factory.describe());
             cfg.policy = label(&a, &factory);
+            cfg.log = a.log.clone();
             evaluate(&cfg, |t, c, s| factory.policy(t, c, s))?
         }
     };

@@ -46,6 +46,10 @@ pub struct Args {
     /// Output GIF.
     #[arg(long, default_value = "episode.gif")]
     pub out: PathBuf,
+    /// Also write a JSON line per System-2 call (LTM-H: the plan made of it) and per early
+    /// replan request to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
     /// Also write every GIF frame as a PNG into this directory.
     #[arg(long)]
     pub png_dir: Option<PathBuf>,
@@ -127,6 +131,14 @@ pub fn run(a: Args) -> Result<()> {
             p.record_forecasts();
             let rec = play(task, a.seed, &mut p, Some(view))?;
             let stats = p.stats();
+            if let Some(path) = &a.trace {
+                let mut lines = String::new();
+                for e in &p.trace {
+                    lines += &serde_json::to_string(e)?;
+                    lines.push('\n');
+                }
+                fs::write(path, lines).with_context(|| format!("writing {}", path.display()))?;
+            }
             (rec, Some(std::mem::take(&mut p.forecasts)), stats, factory.describe())
         }
     };
