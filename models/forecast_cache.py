@@ -9,8 +9,12 @@ Run:  models/.venv/bin/python models/forecast_cache.py --data models/data/sim64,
 Writes OUT/<root name>/<task>/<camera>/<seed>.npz with `frames` [F] (frame indices) and `flow`
 [F,2,H,W] (f16, the dataset's [0,1] encoding, like flow.npy) plus OUT/cache.json (model, steps,
 settings). Resumable: an episode whose file exists is skipped; files are written atomically.
+Each file also holds `episode`, the identity of the episode it was made from (episode_identity:
+sha256 of its meta.json and frame count), which train_system1.py checks, so forecasts of an
+episode that was since recorded again are refused instead of silently paired with new frames.
 """
 import argparse
+import hashlib
 import json
 import pathlib
 import time
@@ -27,6 +31,13 @@ from distill_system2 import sample
 def episode_key(d):
     d = pathlib.Path(d)
     return pathlib.Path(d.parents[2].name) / d.parents[1].name / d.parent.name / f"{d.name}.npz"
+
+
+def episode_identity(d, n_frames):
+    """sha256 of an episode's meta.json bytes and its frame count: changes when it is recorded again."""
+    h = hashlib.sha256((pathlib.Path(d) / "meta.json").read_bytes())
+    h.update(str(int(n_frames)).encode())
+    return h.hexdigest()
 
 
 def main():
@@ -82,7 +93,7 @@ def main():
         p = out / episode_key(d)
         p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_suffix(".partial.npz")
-        np.savez(tmp, frames=frames, flow=np.concatenate(flows))
+        np.savez(tmp, frames=frames, flow=np.concatenate(flows), episode=episode_identity(d, e.rgb.shape[0]))
         tmp.replace(p)
         n_done += len(frames)
         print(f"{episode_key(d)}: {len(frames)} forecasts, {(time.time() - t0) / n_done * 1e3:.0f} ms each", flush=True)

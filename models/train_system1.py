@@ -28,7 +28,7 @@ import ltm_contract as C
 import ltm_data
 import ltm_nets as N
 import ltm_train as T
-from forecast_cache import episode_key
+from forecast_cache import episode_identity, episode_key
 
 
 class ActionPairs:
@@ -43,6 +43,9 @@ class ActionPairs:
                 fp = pathlib.Path(forecasts) / episode_key(d)
                 if fp.exists():
                     z = np.load(fp)
+                    # caches written before the identity was stored have none
+                    if "episode" in z.files and str(z["episode"]) != episode_identity(d, e.rgb.shape[0]):
+                        raise SystemExit(f"{fp}: forecasts of another recording of {d} (re-run forecast_cache.py into a new --out)")
                     e.forecast = dict(zip(z["frames"].tolist(), z["flow"]))
                     n_fc += 1
             if e.relabelled:
