@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use half::f16;
 use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
-use ltm_core::ddim::{Ddim, DdimConfig, Prediction};
+use ltm_core::ddim::DdimConfig;
 use ltm_core::model::Denoiser;
 use ltm_core::motion;
 use ltm_core::system2::{System2, System2Buffers};
@@ -99,45 +99,25 @@ impl Model {
     }
 }
 
-/// Reads `manifest.json`: the 64-px System-2 student if listed, else the teacher with
-/// `steps` DDIM steps. Returns (file path, sampler, description).
+/// System 2 from the model manifest in `dir`, read by the host's reader (format, sha256 of
+/// the file and the core's contract checked): the 64-px student with its own schedule (steps
+/// and timestep offset), or, when the manifest lists no student, the teacher at `steps`.
 pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::PathBuf, DdimConfig, String)> {
-    let path = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    let models = v["models"].as_array().context("manifest has no `models` list")?;
-    let find = |variant: &str| {
-        models.iter().find(|m| {
-            m["role"] == "system2" && m["variant"] == variant && m["size"].as_u64() == Some(SHAPE.width as u64)
-        })
+    let m = ltm_host::manifest::Manifest::read(dir)?;
+    let has_student = m.models.iter().any(|e| e.role == "system2" && e.variant == "student" && e.size == SHAPE.width);
+    let (e, steps, steps_offset) = if has_student {
+        let e = m.system2("student", SHAPE.width)?;
+        // system2() has checked that the student names a step count
+        let s = e.steps.context("the manifest gives the student no step count")?;
+        let o = e.steps_offset.unwrap_or(0);
+        (e, s, o)
+    } else {
+        (m.system2("teacher", SHAPE.width)?, steps, 0)
     };
-    // an absent field is the default; a present one must be a non-negative integer
-    let uint = |m: &serde_json::Value, key: &str| -> Result<Option<u64>> {
-        match &m[key] {
-            serde_json::Value::Null => Ok(None),
-            x => x.as_u64().map(Some).with_context(|| format!("{}: `{key}` is {x}, not a count", path.display())),
-        }
-    };
-    let (m, steps, steps_offset) = match (find("student"), find("teacher")) {
-        (Some(m), _) => (
-            m,
-            uint(m, "steps")?.map_or(Ok(steps), usize::try_from)?,
-            uint(m, "steps_offset")?.map_or(Ok(0), u32::try_from).context("manifest `steps_offset` too large")?,
-        ),
-        (None, Some(m)) => (m, steps, 0),
-        (None, None) => bail!("{} lists no 64-px system2 student or teacher", path.display()),
-    };
-    let file = m["file"].as_str().context("model entry without `file`")?;
-    let pred = match m["prediction"].as_str() {
-        Some("v_prediction") => Prediction::VPrediction,
-        _ => Prediction::Epsilon,
-    };
-    let signal_scale = m["signal_scale"].as_f64().map_or(1.0, |v| v as f32);
+    let cfg = e.ddim(steps, steps_offset)?;
     let at = if steps_offset > 0 { format!(" at offset {steps_offset}") } else { String::new() };
-    let desc = format!("{file} ({steps} DDIM steps{at}, signal scale {signal_scale})");
-    let cfg = DdimConfig { steps, steps_offset, prediction: pred, signal_scale, ..Default::default() };
-    Ddim::new(cfg).with_context(|| format!("{}: {file} at {steps} DDIM steps{at}", path.display()))?;
-    Ok((dir.join(file), cfg, desc))
+    let desc = format!("{} ({steps} DDIM steps{at}, signal scale {})", e.file, cfg.signal_scale);
+    Ok((e.path, cfg, desc))
 }
 
 pub fn tract_system2(path: &std::path::Path, cfg: DdimConfig, bufs: System2Buffers<'static>) -> Result<Model> {
@@ -251,33 +231,49 @@ impl Coproc {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ltm_core::ddim::Prediction;
 
-    fn manifest_with(tag: &str, student: serde_json::Value) -> std::path::PathBuf {
+    /// A copy of `models/trained` whose 64-px student entry is edited by `edit`.
+    fn edited_models(tag: &str, edit: impl Fn(&mut serde_json::Value)) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("ltm-fw-manifest-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let m = serde_json::json!({ "models": [student] });
+        let src = ltm_host::policy::default_models_dir();
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(src.join("manifest.json")).unwrap()).unwrap();
+        for e in m["models"].as_array_mut().unwrap() {
+            let f = e["file"].as_str().unwrap().to_owned();
+            std::fs::copy(src.join(&f), dir.join(&f)).unwrap();
+            if e["role"] == "system2" && e["variant"] == "student" {
+                edit(e);
+            }
+        }
         std::fs::write(dir.join("manifest.json"), m.to_string()).unwrap();
         dir
     }
 
-    fn student(steps: serde_json::Value, offset: serde_json::Value) -> serde_json::Value {
-        serde_json::json!({ "role": "system2", "variant": "student", "size": SHAPE.width, "file": "s.onnx",
-            "steps": steps, "steps_offset": offset, "prediction": "v_prediction", "signal_scale": 8.0 })
-    }
-
     #[test]
     fn the_manifest_schedule_is_read_and_checked() {
-        let dir = manifest_with("ok", student(2.into(), 250.into()));
+        let dir = edited_models("ok", |e| (e["steps"], e["steps_offset"]) = (2.into(), 250.into()));
         let (_, cfg, desc) = pick_model(&dir, 4).unwrap();
         assert_eq!((cfg.steps, cfg.steps_offset, cfg.prediction), (2, 250, Prediction::VPrediction));
         assert!(desc.contains("2 DDIM steps at offset 250"), "{desc}");
+        let _ = std::fs::remove_dir_all(&dir);
         for (tag, steps, offset, want) in [
-            ("past", 4, serde_json::json!(750), "steps_offset pushes a timestep"),
-            ("negative", 2, serde_json::json!(-250), "not a count"),
+            ("past", 4, serde_json::json!(750), "steps offset 750"),
+            ("negative", 2, serde_json::json!(-250), "parsing"),
         ] {
-            let dir = manifest_with(tag, student(steps.into(), offset));
+            let dir = edited_models(tag, |e| (e["steps"], e["steps_offset"]) = (steps.into(), offset.clone()));
             let e = pick_model(&dir, 4).unwrap_err();
             assert!(format!("{e:#}").contains(want), "{tag}: {e:#}");
+            let _ = std::fs::remove_dir_all(&dir);
         }
+    }
+
+    #[test]
+    fn a_tampered_student_is_refused_not_replaced_by_the_teacher() {
+        let dir = edited_models("sha", |e| e["sha256"] = serde_json::json!("0".repeat(64)));
+        let e = format!("{:#}", pick_model(&dir, 4).unwrap_err());
+        assert!(e.contains("does not match the manifest"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

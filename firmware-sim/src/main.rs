@@ -196,7 +196,7 @@ struct Args {
     #[arg(long, default_value_t = 500)]
     max_ticks: u64,
     /// Folder with manifest.json.
-    #[arg(long, default_value_os_t = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/trained")))]
+    #[arg(long, default_value_os_t = ltm_host::policy::default_models_dir())]
     models: PathBuf,
     /// Rewrite the golden files of this run (memory map + summary) under firmware-sim/golden/.
     #[arg(long)]
