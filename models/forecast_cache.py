@@ -8,7 +8,8 @@ Run:  models/.venv/bin/python models/forecast_cache.py --data models/data/sim64,
           --model models/runs/student_dagger/ckpt.pt --out models/data/forecasts/student_dagger
 Writes OUT/<root name>/<task>/<camera>/<seed>.npz with `frames` [F] (frame indices) and `flow`
 [F,2,H,W] (f16, the dataset's [0,1] encoding, like flow.npy) plus OUT/cache.json (model, steps,
-settings). Resumable: an episode whose file exists is skipped; files are written atomically.
+settings). Resumable: an episode whose file exists (and was made from the same recording) is
+skipped; files are written atomically.
 Each file also holds `episode`, the identity of the episode it was made from (episode_identity:
 sha256 of its meta.json and frame count), which train_system1.py checks, so forecasts of an
 episode that was since recorded again are refused instead of silently paired with new frames.
@@ -67,8 +68,17 @@ def main():
         raise SystemExit(f"{out} holds forecasts of another model or setting ({cj}); use a new --out")
     cj.write_text(json.dumps(settings, indent=1) + "\n")
     lo, hi = (int(x) for x in a.seeds.split("..")) if a.seeds else (0, 1 << 30)
-    eps = [d for d in ltm_data.episodes(a.data) if not (out / episode_key(d)).exists()
-           and lo <= json.loads((d / "meta.json").read_text())["seed"] < hi]
+    def cached(d):
+        """Forecasts of this very recording exist (files from before identities were stored count)."""
+        p = out / episode_key(d)
+        if not p.exists():
+            return False
+        z = np.load(p)
+        n = np.load(pathlib.Path(d) / "rgb.npy", mmap_mode="r").shape[0]
+        return "episode" not in z.files or str(z["episode"]) == episode_identity(d, n)
+
+    eps = [d for d in ltm_data.episodes(a.data)
+           if lo <= json.loads((d / "meta.json").read_text())["seed"] < hi and not cached(d)]
     unet = None
     t0, n_done = time.time(), 0
     for d in eps:

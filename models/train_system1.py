@@ -45,7 +45,7 @@ class ActionPairs:
                     z = np.load(fp)
                     # caches written before the identity was stored have none
                     if "episode" in z.files and str(z["episode"]) != episode_identity(d, e.rgb.shape[0]):
-                        raise SystemExit(f"{fp}: forecasts of another recording of {d} (re-run forecast_cache.py into a new --out)")
+                        raise SystemExit(f"{fp}: forecasts of another recording of {d} (re-run forecast_cache.py with the same --out: it redoes the episodes recorded again)")
                     e.forecast = dict(zip(z["frames"].tolist(), z["flow"]))
                     n_fc += 1
             if e.relabelled:

@@ -288,6 +288,21 @@ impl Factory {
         })
     }
 
+    /// What an episode's outcome depends on besides the policy label: each model's file and
+    /// sha256, the schedule, previous-motion source and k (the key of an evaluation log).
+    pub fn identity(&self) -> String {
+        let m = |e: &Option<ModelEntry>| e.as_ref().map_or("none".to_owned(), |e| format!("{} {}", e.file, e.sha256));
+        format!(
+            "system2 {}; system1 {}; steps {} offset {}; prev {:?}; k {}",
+            if self.oracle { "oracle".to_owned() } else { m(&self.unet) },
+            m(&self.vit),
+            self.steps,
+            self.steps_offset,
+            self.args.prev_flow,
+            self.args.k
+        )
+    }
+
     /// One line describing the models in use.
     pub fn describe(&self) -> String {
         let u = match (&self.unet, self.oracle) {
@@ -430,21 +445,21 @@ pub struct LtmPolicy<'f> {
     stats: PolicyStats,
 }
 
-/// What `host run --trace` logs: a System-2 call with the plan LTM-H made of it, or System 1's
-/// request for an early forecast.
+/// What `host run --trace` logs: a System-2 call with the plan LTM-H made of it, System 1's
+/// request for an early forecast, or a fault (the step held).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TraceEvent {
     /// Control step.
     pub step: usize,
-    /// `forecast` or `replan`.
+    /// `forecast`, `replan` or `fault`.
     pub event: &'static str,
     /// End effector at this step (world, m).
     pub ee: [f32; 3],
     /// Steps since the forecast in use.
     pub j: usize,
-    /// Why System 1 asked for a new forecast (`replan` events).
+    /// Why System 1 asked for a new forecast (`replan`), or why the step held (`fault`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub replan: Option<String>,
+    pub reason: Option<String>,
     /// LTM-H's plan of this forecast (`forecast` events of LTM-H).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<TracePlan>,
@@ -459,7 +474,7 @@ pub struct TracePlan {
     pub subgoal: [f32; 3],
     /// +1 close, −1 open.
     pub grip: f32,
-    /// Gripper fit inliers / points, when the gripper was fitted.
+    /// Inliers of the gripper's fit, when the gripper was fitted.
     pub gripper_inliers: Option<usize>,
     /// Finger gap now and at the end of the forecast (m).
     pub finger_gap: Option<[f32; 2]>,
@@ -569,7 +584,7 @@ impl Policy for LtmPolicy<'_> {
             if self.record {
                 self.forecasts.push((step, ctl.forecast().to_vec()));
                 let plan = ctl.system1_mut().hand.as_ref().and_then(|h| h.last_plan()).map(TracePlan::of);
-                self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, replan: None, plan });
+                self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, reason: None, plan });
             }
         }
         if let (true, Some(r)) = (self.record, d.replan) {
@@ -578,7 +593,7 @@ impl Policy for LtmPolicy<'_> {
                 event: "replan",
                 ee: obs.ee,
                 j: d.j,
-                replan: Some(format!("{r:?}")),
+                reason: Some(format!("{r:?}")),
                 plan: None,
             });
         }
@@ -587,7 +602,18 @@ impl Policy for LtmPolicy<'_> {
                 Sys2Kind::Unet(s) => s.denoiser().last_error().unwrap_or("").to_owned(),
                 _ => String::new(),
             };
-            self.stats.faults.push((step, format!("{f} {detail}").trim().to_owned()));
+            let reason = format!("{f} {detail}").trim().to_owned();
+            if self.record {
+                self.trace.push(TraceEvent {
+                    step,
+                    event: "fault",
+                    ee: obs.ee,
+                    j: d.j,
+                    reason: Some(reason.clone()),
+                    plan: None,
+                });
+            }
+            self.stats.faults.push((step, reason));
         }
         Ok(d.action)
     }

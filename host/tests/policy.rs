@@ -157,7 +157,7 @@ fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
         let plan = e.plan.as_ref().expect("LTM-H plans every forecast");
         assert!(plan.subgoal.iter().all(|v| v.is_finite()) && plan.grip.abs() == 1.0, "{plan:?}");
     }
-    assert!(p.trace.iter().filter(|e| e.event == "replan").all(|e| e.replan.is_some() && e.plan.is_none()));
+    assert!(p.trace.iter().filter(|e| e.event == "replan").all(|e| e.reason.is_some() && e.plan.is_none()));
     let line = serde_json::to_string(forecasts[0]).unwrap();
     assert!(line.contains("\"source\"") && line.contains("\"subgoal\""), "{line}");
 }

@@ -179,9 +179,13 @@ pub struct EvalConfig {
     pub progress: bool,
     /// Episode log (JSON lines): every finished episode is appended and flushed at once, and
     /// the episodes already in it are not played again, so a long evaluation that is stopped
-    /// resumes where it was. Its first line names the policy and image size; a log of another
-    /// policy or size is refused.
+    /// resumes where it was. Episodes that `failed` (a simulation or policy error) are not
+    /// logged, so they are played again. Its first line names the policy, image size and
+    /// `identity`; a log that differs in any is refused.
     pub log: Option<PathBuf>,
+    /// What else must match for a log to be resumed: the models (files and sha256) and every
+    /// setting the policy label leaves out.
+    pub identity: String,
 }
 
 /// The first line of an episode log.
@@ -190,44 +194,90 @@ struct LogHeader {
     format: String,
     policy: String,
     size: usize,
+    /// [`EvalConfig::identity`].
+    #[serde(default)]
+    identity: String,
 }
 
-/// Reads the episode log at `path` (if it exists), keeps its complete lines, checks its header
-/// against `cfg` and rewrites it with only those lines (a line cut off by a stop is dropped);
-/// returns the episodes it holds and the log open for appending.
-fn open_log(path: &Path, cfg: &EvalConfig) -> Result<(Vec<EpisodeResult>, BufWriter<File>)> {
-    let header = LogHeader { format: LOG_FORMAT.into(), policy: cfg.policy.clone(), size: cfg.size };
-    let mut done = vec![];
+/// An open episode log: appends under a lock that one evaluation holds at a time.
+struct EpisodeLog {
+    writer: Mutex<BufWriter<File>>,
+    /// Held (advisory lock) while the log is open; the OS releases it when the process ends.
+    _lock: File,
+}
+
+fn episode_key(e: &EpisodeResult) -> (&str, &str, u64) {
+    (&e.task, &e.camera, e.seed)
+}
+
+/// Reads the episode log at `path` (if it exists), keeps its complete lines (the first of any
+/// episode logged twice), checks its header against `cfg` and rewrites it with only those
+/// lines (a line cut off by a stop is dropped); returns the episodes it holds and the log,
+/// locked and open for appending.
+fn open_log(path: &Path, cfg: &EvalConfig) -> Result<(Vec<EpisodeResult>, EpisodeLog)> {
+    let header = LogHeader {
+        format: LOG_FORMAT.into(),
+        policy: cfg.policy.clone(),
+        size: cfg.size,
+        identity: cfg.identity.clone(),
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let lock_path = path.with_extension("jsonl.lock");
+    let lock = File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+    if lock.try_lock().is_err() {
+        bail!("{}: another evaluation is writing this episode log (lock {})", path.display(), lock_path.display());
+    }
+    let mut done: Vec<EpisodeResult> = vec![];
     if path.exists() {
-        let text = fs::read_to_string(path).with_context(|| format!("reading the episode log {}", path.display()))?;
-        // only newline-terminated lines were written whole
-        let whole = text.rfind('\n').map_or("", |i| &text[..i]);
-        let mut lines = whole.lines();
+        let bytes = fs::read(path).with_context(|| format!("reading the episode log {}", path.display()))?;
+        // only newline-terminated lines were written whole; the header is never cut (the
+        // log is created by a rename), so a file without a newline is not an episode log
+        let Some(end) = bytes.iter().rposition(|&b| b == b'\n') else {
+            if bytes.is_empty() {
+                return open_fresh(path, header, vec![], lock);
+            }
+            bail!("{}: not an episode log (no complete line); use another --log file", path.display());
+        };
+        let text = std::str::from_utf8(&bytes[..end])
+            .with_context(|| format!("{}: not UTF-8 text, so not an episode log", path.display()))?;
+        let mut lines = text.lines();
         if let Some(first) = lines.next() {
             let h: LogHeader = serde_json::from_str(first)
                 .with_context(|| format!("{}: the first line is not an episode-log header", path.display()))?;
             if h != header {
                 bail!(
-                    "{}: the log is of policy {:?} at size {} ({}), this evaluation is {:?} at size {}: use another --log file",
+                    "{}: the log is of policy {:?} at size {} with {:?}, this evaluation is {:?} at size {} with {:?}: use another --log file",
                     path.display(),
                     h.policy,
                     h.size,
-                    h.format,
+                    h.identity,
                     header.policy,
-                    header.size
+                    header.size,
+                    header.identity
                 );
             }
         }
         for (i, l) in lines.enumerate() {
             let e: EpisodeResult = serde_json::from_str(l)
                 .with_context(|| format!("{}: line {} is not an episode result", path.display(), i + 2))?;
-            done.push(e);
+            if !done.iter().any(|d| episode_key(d) == episode_key(&e)) {
+                done.push(e);
+            }
         }
     }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    // rewrite through a temporary file so a stop now loses nothing
+    open_fresh(path, header, done, lock)
+}
+
+/// Writes `header` and `done` to `path` through a temporary file (a stop meanwhile loses
+/// nothing) and opens it for appending.
+fn open_fresh(
+    path: &Path,
+    header: LogHeader,
+    done: Vec<EpisodeResult>,
+    lock: File,
+) -> Result<(Vec<EpisodeResult>, EpisodeLog)> {
     let tmp = path.with_extension("jsonl.tmp");
     {
         let mut w = BufWriter::new(File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?);
@@ -239,7 +289,7 @@ fn open_log(path: &Path, cfg: &EvalConfig) -> Result<(Vec<EpisodeResult>, BufWri
     }
     fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
     let f = fs::OpenOptions::new().append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
-    Ok((done, BufWriter::new(f)))
+    Ok((done, EpisodeLog { writer: Mutex::new(BufWriter::new(f)), _lock: lock }))
 }
 
 fn one<P: Policy>(task: Task, camera: &'static str, seed: u64, size: usize, policy: Result<P>) -> EpisodeResult {
@@ -292,8 +342,8 @@ where
     init_mujoco();
     let (mut done, log) = match &cfg.log {
         Some(p) => {
-            let (d, w) = open_log(p, cfg)?;
-            (d, Some(Mutex::new(w)))
+            let (d, l) = open_log(p, cfg)?;
+            (d, Some(l))
         }
         None => (vec![], None),
     };
@@ -329,14 +379,26 @@ where
             }
         }
     };
+    // set when the log cannot be written: the episodes not started yet are not played
+    let log_broken = std::sync::atomic::AtomicBool::new(false);
     let new: Vec<Result<EpisodeResult>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(t, c, s)| {
+                if log_broken.load(std::sync::atomic::Ordering::Relaxed) {
+                    bail!("not played: the episode log could not be written");
+                }
                 let r = one(t, c, s, cfg.size, make_policy(t, c, s));
-                if let Some(w) = &log {
-                    let mut w = w.lock().map_err(|_| anyhow::anyhow!("episode log poisoned"))?;
-                    writeln!(w, "{}", serde_json::to_string(&r)?)?;
-                    w.flush().context("writing the episode log")?;
+                if let (Some(l), false) = (&log, r.status == "failed") {
+                    let written = (|| -> Result<()> {
+                        let mut w = l.writer.lock().map_err(|_| anyhow::anyhow!("episode log poisoned"))?;
+                        writeln!(w, "{}", serde_json::to_string(&r)?)?;
+                        w.flush()?;
+                        Ok(())
+                    })();
+                    if let Err(e) = written {
+                        log_broken.store(true, std::sync::atomic::Ordering::Relaxed);
+                        return Err(e.context("writing the episode log"));
+                    }
                 }
                 tick();
                 Ok(r)
@@ -344,8 +406,19 @@ where
             .collect()
     });
     let mut episodes = done;
+    let mut errors = vec![];
     for r in new {
-        episodes.push(r?);
+        match r {
+            Ok(e) => episodes.push(e),
+            Err(e) => errors.push(e),
+        }
+    }
+    // the log's own write error, not the "not played" of the episodes after it
+    if let Some(i) = errors.iter().position(|e| format!("{e:#}").contains("writing the episode log")) {
+        return Err(errors.swap_remove(i));
+    }
+    if let Some(e) = errors.pop() {
+        return Err(e);
     }
     let order = |e: &EpisodeResult| {
         let t = ALL_TASKS.iter().position(|t| t.name() == e.task).unwrap_or(usize::MAX);

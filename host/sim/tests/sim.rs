@@ -257,6 +257,7 @@ fn eval_report_does_not_depend_on_the_thread_count() {
         threads: Some(threads),
         progress: false,
         log: None,
+        identity: String::new(),
     };
     let one = evaluate(&cfg(1), |t, _, _| Ok(Expert::new(t))).unwrap();
     let two = evaluate(&cfg(2), |t, _, _| Ok(Expert::new(t))).unwrap();
@@ -288,6 +289,7 @@ fn an_eval_with_a_log_resumes_where_it_stopped_and_refuses_another_policys_log()
         threads: Some(2),
         progress: false,
         log,
+        identity: "expert".into(),
     };
     let played = AtomicUsize::new(0);
     let make = |t, _, _| {
@@ -307,11 +309,34 @@ fn an_eval_with_a_log_resumes_where_it_stopped_and_refuses_another_policys_log()
     let fresh = evaluate(&cfg(vec![0, 1, 2], None), |t, _, _| Ok(Expert::new(t))).unwrap();
     assert_eq!(resumed, fresh);
     assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 7);
-    // a log of another policy is refused, naming both
+    // a log of another policy, or of the same label with other models, is refused, naming both
     let mut other = cfg(vec![0], Some(log.clone()));
     other.policy = "ltm-h model=student".into();
     let e = format!("{:#}", evaluate(&other, |t, _, _| Ok(Expert::new(t))).unwrap_err());
     assert!(e.contains("\"expert\"") && e.contains("ltm-h model=student") && e.contains("push.jsonl"), "{e}");
+    let mut retrained = cfg(vec![0], Some(log.clone()));
+    retrained.identity = "system2 student.onnx 0123".into();
+    let e = format!("{:#}", evaluate(&retrained, |t, _, _| Ok(Expert::new(t))).unwrap_err());
+    assert!(e.contains("student.onnx 0123"), "{e}");
+    // an episode logged twice counts once
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    let dup = text.lines().nth(1).unwrap().to_owned();
+    text.push_str(&dup);
+    text.push('\n');
+    std::fs::write(&log, text).unwrap();
+    assert_eq!(evaluate(&cfg(vec![0, 1, 2], Some(log.clone())), make).unwrap(), fresh);
+    // while another evaluation holds the log's lock, a second one is refused
+    let held = std::fs::File::create(dir.join("push.jsonl.lock")).unwrap();
+    held.try_lock().unwrap();
+    let e = format!("{:#}", evaluate(&cfg(vec![0], Some(log.clone())), make).unwrap_err());
+    assert!(e.contains("another evaluation"), "{e}");
+    drop(held);
+    // a file that is not a log is refused, not overwritten
+    let not_a_log = dir.join("report.jsonl");
+    std::fs::write(&not_a_log, "{\"format\":\"ltm-sim-eval/1\"}").unwrap();
+    let e = format!("{:#}", evaluate(&cfg(vec![0], Some(not_a_log.clone())), make).unwrap_err());
+    assert!(e.contains("not an episode log"), "{e}");
+    assert_eq!(std::fs::read_to_string(&not_a_log).unwrap(), "{\"format\":\"ltm-sim-eval/1\"}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -56,26 +56,37 @@ pub fn run(a: Args) -> Result<()> {
         threads: a.threads,
         progress: true,
         log: None,
+        identity: "expert".into(),
     };
     let start = std::time::Instant::now();
+    let played = std::sync::atomic::AtomicUsize::new(0);
+    let count = || played.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let report = match kind {
         None => {
             cfg.log = a.log.clone();
-            evaluate(&cfg, |t, _, _| Ok(Expert::new(t)))?
+            evaluate(&cfg, |t, _, _| {
+                count();
+                Ok(Expert::new(t))
+            })?
         }
         Some(kind) => {
             let factory = Factory::new(kind, &a.ltm, a.size)?;
             println!("{}", factory.describe());
             cfg.policy = label(&a, &factory);
             cfg.log = a.log.clone();
-            evaluate(&cfg, |t, c, s| factory.policy(t, c, s))?
+            cfg.identity = factory.identity();
+            evaluate(&cfg, |t, c, s| {
+                count();
+                factory.policy(t, c, s)
+            })?
         }
     };
     let md = report.markdown();
     print!("{md}");
     println!(
-        "\n{} episodes in {:.1} s; {} failed by the simulation or policy",
+        "\n{} episodes ({} played now, the rest from the log) in {:.1} s; {} failed by the simulation or policy",
         report.overall.episodes,
+        played.load(std::sync::atomic::Ordering::Relaxed),
         start.elapsed().as_secs_f64(),
         report.overall.failed
     );

@@ -46,8 +46,8 @@ pub struct Args {
     /// Output GIF.
     #[arg(long, default_value = "episode.gif")]
     pub out: PathBuf,
-    /// Also write a JSON line per System-2 call (LTM-H: the plan made of it) and per early
-    /// replan request to this file.
+    /// Also write a JSON line per System-2 call (LTM-H: the plan made of it), per early replan
+    /// request and per fault (a held step) to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
     /// Also write every GIF frame as a PNG into this directory.
@@ -114,6 +114,9 @@ pub fn run(a: Args) -> Result<()> {
     if a.size != 64 && a.size != 128 {
         bail!("--size must be 64 or 128, got {}", a.size);
     }
+    if a.trace.is_some() && Kind::from_policy(&a.policy)?.is_none() {
+        bail!("--trace logs System-2 calls and plans; the scripted expert makes none");
+    }
     let env = Env::new(task, a.seed)?;
     let mut renderer = Renderer::new(env.model(), a.size, a.size)?;
     drop(env);
@@ -129,8 +132,8 @@ pub fn run(a: Args) -> Result<()> {
                 p.set_instruction(i);
             }
             p.record_forecasts();
-            let rec = play(task, a.seed, &mut p, Some(view))?;
-            let stats = p.stats();
+            let rec = play(task, a.seed, &mut p, Some(view));
+            // the trace is written whatever the episode's end, an error included
             if let Some(path) = &a.trace {
                 let mut lines = String::new();
                 for e in &p.trace {
@@ -139,6 +142,8 @@ pub fn run(a: Args) -> Result<()> {
                 }
                 fs::write(path, lines).with_context(|| format!("writing {}", path.display()))?;
             }
+            let rec = rec?;
+            let stats = p.stats();
             (rec, Some(std::mem::take(&mut p.forecasts)), stats, factory.describe())
         }
     };
