@@ -353,10 +353,12 @@ where
             && cfg.cameras.contains(&e.camera.as_str())
             && cfg.seeds.contains(&e.seed)
     });
+    // seed by seed, handed out in this order (par_bridge), so a stopped run's log holds whole
+    // seeds of every task and camera, not the first tasks alone
     let mut jobs = vec![];
-    for &t in &cfg.tasks {
-        for &c in &cfg.cameras {
-            for &s in &cfg.seeds {
+    for &s in &cfg.seeds {
+        for &t in &cfg.tasks {
+            for &c in &cfg.cameras {
                 if !done.iter().any(|e| e.task == t.name() && e.camera == c && e.seed == s) {
                     jobs.push((t, c, s));
                 }
@@ -382,7 +384,8 @@ where
     // set when the log cannot be written: the episodes not started yet are not played
     let log_broken = std::sync::atomic::AtomicBool::new(false);
     let new: Vec<Result<EpisodeResult>> = pool.install(|| {
-        jobs.par_iter()
+        jobs.iter()
+            .par_bridge()
             .map(|&(t, c, s)| {
                 if log_broken.load(std::sync::atomic::Ordering::Relaxed) {
                     bail!("not played: the episode log could not be written");
