@@ -8,7 +8,7 @@
 
 use std::ffi::{CStr, c_char, c_void};
 use std::ptr;
-use std::sync::OnceLock;
+use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use anyhow::{Result, bail};
 
@@ -156,6 +156,17 @@ fn open_display() -> Result<Display> {
         }
         Ok(Display { api, display, config })
     }
+}
+
+/// Held around every piece of GL work (context creation, MuJoCo's upload of the model, a
+/// render, destruction). With two evaluation threads, each with its own context, Mesa's
+/// software rasteriser (`swrast_dri.so`) once crashed with a segfault after ~1,700 episodes
+/// (seen in the kernel log; a 4-thread run of 1,440 renderers did not reproduce it), so GL
+/// work is serialised as a precaution. A render is a small share of an episode's time.
+pub fn gl_lock() -> MutexGuard<'static, ()> {
+    static GL: Mutex<()> = Mutex::new(());
+    // the guarded data is (), so a panic elsewhere leaves nothing inconsistent
+    GL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// An OpenGL context made current on the thread that created it. Not `Send`: GL contexts

@@ -11,6 +11,7 @@ use mujoco_rs::mujoco_c::mjtRndFlag;
 use mujoco_rs::prelude::MjtObjBase as Obj;
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;
+use std::mem::ManuallyDrop;
 
 use crate::camera::Camera;
 use crate::egl::GlContext;
@@ -58,9 +59,10 @@ pub struct Renderer {
     height: usize,
     scene: MjvScene,
     opt: MjvOption,
-    // Field order matters: the MuJoCo context is freed while the GL context still exists.
-    context: MjrContext,
-    gl: GlContext,
+    // Dropped by hand in `Drop`, under the GL lock: the MuJoCo context first, while the GL
+    // context still exists.
+    context: ManuallyDrop<MjrContext>,
+    gl: ManuallyDrop<GlContext>,
     near: f64,
     far: f64,
     buf_rgb: Vec<u8>,
@@ -88,6 +90,7 @@ impl Renderer {
                 global.offheight
             );
         }
+        let _gl = crate::egl::gl_lock();
         let gl = GlContext::new().context("creating the headless OpenGL context")?;
         // SAFETY: `gl` is current on this thread and outlives `context` (field order, Drop).
         let mut context = unsafe { MjrContext::new(model) };
@@ -101,8 +104,8 @@ impl Renderer {
             height,
             scene,
             opt: MjvOption::default(),
-            context,
-            gl,
+            context: ManuallyDrop::new(context),
+            gl: ManuallyDrop::new(gl),
             near: f64::from(map.znear) * extent,
             far: f64::from(map.zfar) * extent,
             buf_rgb: vec![0; 3 * n],
@@ -146,6 +149,7 @@ impl Renderer {
         if !self.scene.is_compatible_with_model(data.model()) || !self.context.is_compatible_with_model(data.model()) {
             bail!("the renderer was made for a model with a different layout");
         }
+        let _gl = crate::egl::gl_lock();
         self.gl.make_current()?;
         let mut camera = MjvCamera::new_fixed(cam);
         self.scene.update(data, &self.opt, &MjvPerturb::default(), &mut camera);
@@ -204,8 +208,16 @@ impl Renderer {
 
 impl Drop for Renderer {
     fn drop(&mut self) {
-        // MjrContext's drop frees GL objects: the context must be current.
+        // MjrContext's drop frees GL objects: the context must be current. The lock is held
+        // until the fields (the MuJoCo context, then the GL context) have been dropped.
+        let _gl = crate::egl::gl_lock();
         let _ = self.gl.make_current();
+        // SAFETY: both are dropped exactly once, here, the MuJoCo context (which frees GL
+        // objects) before the GL context it needs, and never touched again.
+        unsafe {
+            ManuallyDrop::drop(&mut self.context);
+            ManuallyDrop::drop(&mut self.gl);
+        }
     }
 }
 
