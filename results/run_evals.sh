@@ -36,6 +36,9 @@ declare -A E=(
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"
+  [grid/ltm-h_student_prev-zero]="--policy ltm-h --model student --prev-flow zero $ALL --seeds 100..125"
+  [grid/ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 100..125"
+  [grid/ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 100..125"
   [ltm-h_teacher25]="--policy ltm-h --model teacher --steps 25 --tasks button-top,drawer-close,pick-blue,door-close --cameras top --seeds 0..2"
 )
 names=("$@")
