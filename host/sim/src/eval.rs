@@ -359,7 +359,7 @@ where
     for &s in &cfg.seeds {
         for &t in &cfg.tasks {
             for &c in &cfg.cameras {
-                if !done.iter().any(|e| e.task == t.name() && e.camera == c && e.seed == s) {
+                if !done.iter().any(|e| episode_key(e) == (t.name(), c, s)) {
                     jobs.push((t, c, s));
                 }
             }
