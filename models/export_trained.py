@@ -112,6 +112,12 @@ def forecast_source(d):
     return f": forecasts of `{m['model']}`, iteration {m['iter']}, {m['steps']} DDIM steps{at}"
 
 
+def closed_loop_lines():
+    """The closed-loop grid table (`python3 results/grid_summary.py --out models/trained/closed_loop.md`)."""
+    p = OUT / "closed_loop.md"
+    return ["", "## Closed loop (all policies)", "", p.read_text().strip()] if p.exists() else []
+
+
 def card(path, title, lines):
     path.write_text(f"# {title}\n\n" + "\n".join(lines) + "\n")
 
@@ -174,6 +180,7 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
     metrics = OUT / "metrics_system2.md"
     if metrics.exists():
         lines += ["", "## Pixel-motion error (all System-2 models)", "", metrics.read_text().strip()]
+    lines += closed_loop_lines()
     lines += ["", "Golden I/O (`*_golden_*.npy`, onnxruntime) is checked through tract by "
               "`cargo test -p ltm-tests --test trained_golden`."]
     return lines
@@ -262,6 +269,7 @@ def export_system1(a, out, rng, s):
     metrics = OUT / "metrics_system1.md"
     if metrics.exists():
         lines += ["", metrics.read_text().strip()]
+    lines += closed_loop_lines()
     card(out / f"MODEL_CARD_{name}.md", f"System 1 ViT-T ({s}x{s})", lines)
     print("exported", p)
 
