@@ -2,17 +2,20 @@
 """The 25-seed grid in one table, and the issue's targets checked on it.
 
 Reads results/grid/NAME.json (written by `bash results/run_evals.sh grid/NAME`), prints Markdown:
-every row that exists (success with a 95 % Wilson interval, mean steps, median latencies), then
-each target, paired where two rows are compared (the same task × camera × seed episodes: wins
-each way and an exact two-sided sign test on the discordant episodes). Standard library only.
+every row that exists (success with a 95 % Wilson interval, mean steps, median latencies), each
+learned row by task and camera, then each target, paired where two rows are compared (the same
+task × camera × seed episodes: wins each way and an exact two-sided sign test on the episodes
+one row solves and the other does not). A row with fewer than the grid's 900 episodes is marked
+partial wherever it appears. Standard library only.
 
-    python3 results/grid_summary.py                      # to stdout
-    python3 results/grid_summary.py --out models/trained/closed_loop.md --cards
+    python3 results/grid_summary.py                     # to stdout
+    python3 results/grid_summary.py --readme --cards    # refresh README.md and the model cards
 
 `--readme` refreshes README.md between its `<!-- grid_summary -->` and `<!-- /grid_summary -->` lines.
-`--cards` also refreshes the "Closed loop" section of every models/trained/MODEL_CARD_*.md in place,
-as models/export_trained.py writes it from closed_loop.md (so the cards follow the grid without
-a re-export, and a re-export keeps them).
+`--cards` writes models/trained/closed_loop.md (which models/export_trained.py embeds in the cards it
+writes) and refreshes the "Closed loop" section of every models/trained/MODEL_CARD_*.md in place, as
+export_trained.py would write it, so the cards follow the grid without a re-export and a re-export
+keeps them.
 """
 import argparse
 import json
@@ -20,29 +23,41 @@ import math
 import sys
 from pathlib import Path
 
-GRID = Path(__file__).resolve().parent / "grid"
-TRAINED = Path(__file__).resolve().parent.parent / "models" / "trained"
+HERE = Path(__file__).resolve().parent
+GRID = HERE / "grid"
+README = HERE.parent / "README.md"
+TRAINED = HERE.parent / "models" / "trained"
+CLOSED_LOOP = TRAINED / "closed_loop.md"
 SECTION = "## Closed loop (all policies)"
 GOLDEN = "Golden I/O ("
+MARK_BEGIN, MARK_END = "<!-- grid_summary -->\n", "<!-- /grid_summary -->"
 
-# (grid row, policy, System 2 of that row)
+TASKS, CAMERAS, SEEDS = 12, 3, range(100, 125)
+FULL = TASKS * CAMERAS * len(SEEDS)
+
+H1 = "hand-crafted (depth + segmentation lift, rigid fit)"
+S1 = "ViT-T"
+# (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
-    ("expert", "expert", "— (simulator state)"),
-    ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow"),
-    ("ltm-s_student", "LTM-S", "the same"),
-    ("sys1-only", "only learned System 1", "none (ViT-T fed zero motion)"),
-    ("ltm-h_student_prev-zero", "LTM-H, prev motion zero", "student, 2 calls, previous motion always zero"),
-    ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls"),
-    ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps"),
-    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps"),
-    ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps"),
+    ("expert", "expert", "— (simulator state)", "—", "expert"),
+    ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
+     "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
+    ("ltm-s_student", "LTM-S", "as LTM-H", S1, "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
+    ("sys1-only", "only learned System 1", "none (zero motion)", S1, "sys1-only"),
+    ("ltm-h_student_prev-zero", "LTM-H, prev motion zero", "student, 2 calls, previous motion always zero", H1,
+     "ltm-h model=student steps=2 steps-offset=250 prev-flow=zero k=10"),
+    ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
+     "ltm-h model=student-quant steps=2 steps-offset=250 prev-flow=core k=10"),
+    ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps", H1, "ltm-h model=teacher steps=4 prev-flow=core k=10"),
+    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1,
+     "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
+     "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
 ]
 
 
 def wilson(k, n, z=1.96):
     """95 % Wilson score interval of k successes in n, as fractions."""
-    if n == 0:
-        return 0.0, 1.0
     p = k / n
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
@@ -55,33 +70,131 @@ def sign_test(a, b):
     n = a + b
     if n == 0:
         return 1.0
-    k = min(a, b)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2**n
+    tail = sum(math.comb(n, i) for i in range(min(a, b) + 1)) / 2**n
     return min(1.0, 2 * tail)
 
 
-def load(name):
+def pct(k, n):
+    return f"{100 * k / n:.1f}%"
+
+
+def load(name, want):
     p = GRID / f"{name}.json"
     if not p.exists():
         return None
     d = json.loads(p.read_text())
     if d.get("format") != "ltm-sim-eval/1":
         raise SystemExit(f"{p}: not an eval result (format {d.get('format')!r})")
+    if d.get("policy") != want:
+        raise SystemExit(f"{p}: policy {d.get('policy')!r}, but row {name} is {want!r}")
     eps = {(e["task"], e["camera"], e["seed"]): bool(e["success"]) for e in d["episodes"]}
     if len(eps) != len(d["episodes"]):
         raise SystemExit(f"{p}: an episode appears twice")
+    if not eps:
+        raise SystemExit(f"{p}: no episodes")
+    if not {s for _, _, s in eps} <= set(SEEDS):
+        raise SystemExit(f"{p}: seeds outside the grid's {SEEDS.start}..{SEEDS.stop - 1}")
     return d, eps
 
 
-def pct(x):
-    return f"{100 * x:.0f}%"
+def partial(name, eps):
+    return "" if len(eps) == FULL else f" (partial: `{name}` has {len(eps)} of {FULL} episodes)"
 
 
-def paired(ea, eb):
-    keys = ea.keys() & eb.keys()
-    a_only = sum(ea[k] and not eb[k] for k in keys)
-    b_only = sum(eb[k] and not ea[k] for k in keys)
-    return keys, a_only, b_only
+def summary(rows):
+    out = [f"Closed loop on the 25-seed grid (seeds {SEEDS.start}–{SEEDS.stop - 1}, {TASKS} tasks × {CAMERAS} "
+           f"cameras = {FULL} episodes a row; `python3 results/grid_summary.py`, each row from "
+           "`bash results/run_evals.sh grid/NAME`):", "",
+           "| policy (`grid/NAME`) | System 2 | System 1 | success | 95 % interval | mean steps | System 2 ms | System 1 ms |",
+           "|---|---|---|---|---|---|---|---|"]
+    for name, label, s2, s1, _ in ROWS:
+        r = rows[name]
+        if r is None:
+            out.append(f"| {label} (`{name}`) | {s2} | {s1} | not run yet | | | | |")
+            continue
+        d, eps = r
+        o = d["overall"]
+        k, n = o["successes"], o["episodes"]
+        lo, hi = wilson(k, n)
+        notes = [] if n == FULL else [f"**partial: {n} of {FULL} episodes**"]
+        if o.get("failed"):
+            notes.append(f"{o['failed']} ended in a simulation or policy error (counted as failures)")
+        note = f", {'; '.join(notes)}" if notes else ""
+        s2ms = f"{o['system2_ms']:.0f}" if o.get("system2_ms") is not None else "—"
+        s1ms = "—" if o.get("system1_ms") is None else (
+            f"{o['system1_ms']:.1f}" if o["system1_ms"] >= 0.05 else "< 0.05")
+        out.append(f"| {label} (`{name}`) | {s2} | {s1} | {pct(k, n)} ({k}/{n}){note} "
+                   f"| {math.floor(1000 * lo) / 10:.1f}–{math.ceil(1000 * hi) / 10:.1f}% "
+                   f"| {o['mean_steps']:.0f} | {s2ms} | {s1ms} |")
+
+    out.append("")
+    for name, label, *_ in ROWS:
+        r = rows[name]
+        if r is None or name == "expert":
+            continue
+        d, eps = r
+        tasks = sorted(d["per_task"], key=lambda c: -c["success_rate"])
+        some = ", ".join(f"{c['task']} {pct(c['successes'], c['episodes'])}" for c in tasks if c["successes"])
+        zero = [c["task"] for c in tasks if not c["successes"]]
+        by_task = (some + (f"; 0 % on {', '.join(zero)}" if zero else "")) if some else "0 % on every task"
+        cams = " / ".join(pct(sum(s for (_, cam, _), s in eps.items() if cam == c),
+                              sum(1 for (_, cam, _) in eps if cam == c)) for c in d["cameras"])
+        out.append(f"- {label} (`{name}`) by task: {by_task}. By camera ({' / '.join(d['cameras'])}): {cams}."
+                   + partial(name, eps))
+
+    out += ["", "Latencies (ms): the median over the row's episodes of each episode's median per System-2 forecast "
+            "(all its U-Net calls) and per System-1 step, with two episodes sharing the 2 cores of the machine. "
+            "LTM-H's System 1 is geometry, not a network, hence its ~0 ms.",
+            "", "Targets. A comparison of two rows is paired: it counts only the episodes (task, camera, seed) both "
+            "rows played, how many each solves that the other does not, and the exact two-sided sign test p on "
+            "those; p ≥ 0.05 means the difference is within chance.", ""]
+
+    for name, label, goal in (("ltm-s_student", "LTM-S", 60), ("ltm-h_student", "LTM-H", 50)):
+        r = rows[name]
+        if r is None:
+            out.append(f"- {label} ≥ {goal} %: `{name}` not run yet")
+            continue
+        k, n = r[0]["overall"]["successes"], r[0]["overall"]["episodes"]
+        met = "met" if 100 * k >= goal * n else "**not met**"
+        out.append(f"- {label} ≥ {goal} %: {pct(k, n)} ({k}/{n}), {met}{partial(name, r[1])}")
+
+    def compare(an, bn, what, verdict):
+        ra, rb = rows[an], rows[bn]
+        if ra is None or rb is None:
+            missing = " and ".join(f"`{x}`" for x, r in ((an, ra), (bn, rb)) if r is None)
+            out.append(f"- {what}: {missing} not run yet")
+            return
+        keys = ra[1].keys() & rb[1].keys()
+        n = len(keys)
+        if n == 0:
+            out.append(f"- {what}: `{an}` and `{bn}` share no episodes")
+            return
+        ka, kb = (sum(r[1][x] for x in keys) for r in (ra, rb))
+        a_only = sum(ra[1][x] and not rb[1][x] for x in keys)
+        b_only = sum(rb[1][x] and not ra[1][x] for x in keys)
+        p = sign_test(a_only, b_only)
+        flags = "".join(partial(x, r[1]) for x, r in ((an, ra), (bn, rb)))
+        out.append(f"- {what}: {pct(ka, n)} vs {pct(kb, n)} ({ka} vs {kb} of {n} shared episodes; only `{an}` "
+                   f"solves {a_only}, only `{bn}` {b_only}; p = {p:.2g}), {verdict(ka, kb, n, p)}{flags}")
+
+    def beats(ka, kb, n, p):
+        return ("met" if ka > kb else "**not met**") + (", but within chance" if p >= 0.05 else "")
+
+    def at_least(ka, kb, n, p):
+        return ("met" if ka >= kb else "**not met**") + (", but within chance" if p >= 0.05 else "")
+
+    def within5(ka, kb, n, p):
+        return "met" if 100 * (kb - ka) <= 5 * n else "**not met**"
+
+    def diff(ka, kb, n, p):
+        return f"student-quant − student = {100 * (kb - ka) / n:+.1f} points"
+
+    compare("ltm-s_student", "sys1-only", "LTM-S beats `sys1-only`", beats)
+    compare("ltm-h_student", "sys1-only", "LTM-H beats `sys1-only`", beats)
+    compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
+    compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
+    compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)
+    return "\n".join(out) + "\n"
 
 
 def refresh_card(path, body):
@@ -89,8 +202,9 @@ def refresh_card(path, body):
     export_trained.py does (before the golden-I/O line, else at the end)."""
     text = path.read_text()
     block = f"{SECTION}\n\n{body.strip()}\n"
-    if SECTION in text:
-        a = text.index(SECTION)
+    head = "\n" + SECTION + "\n"
+    if head in text:
+        a = text.index(head) + 1
         rest = text[a + len(SECTION):]
         ends = [i for i in (rest.find("\n## "), rest.find("\n" + GOLDEN)) if i >= 0]
         b = a + len(SECTION) + (min(ends) + 1 if ends else len(rest))
@@ -107,114 +221,36 @@ def refresh_card(path, body):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, help="write the Markdown here instead of stdout")
     ap.add_argument("--readme", action="store_true", help="refresh the marked block in README.md")
-    ap.add_argument("--cards", action="store_true", help="refresh the section in models/trained/MODEL_CARD_*.md")
+    ap.add_argument("--cards", action="store_true",
+                    help="write models/trained/closed_loop.md and refresh the model cards' section")
     a = ap.parse_args()
 
-    rows = {name: load(name) for name, _, _ in ROWS}
-    have = {n: r for n, r in rows.items() if r is not None}
-    if not have:
+    rows = {name: load(name, want) for name, *_, want in ROWS}
+    if all(r is None for r in rows.values()):
         raise SystemExit(f"no grid results in {GRID}")
-    full = max(len(e) for _, e in have.values())
-    seeds = sorted({k[2] for _, e in have.values() for k in e})
+    text = summary(rows)
 
-    out = [f"Closed loop on the 25-seed grid (seeds {seeds[0]}–{seeds[-1]}, 12 tasks × 3 cameras; "
-           "`python3 results/grid_summary.py`, each row from `bash results/run_evals.sh grid/NAME`):", "",
-           "| policy (`grid/NAME`) | System 2 | success | 95 % interval | mean steps | System 2 ms | System 1 ms |",
-           "|---|---|---|---|---|---|---|"]
-    for name, label, s2 in ROWS:
-        r = rows[name]
-        if r is None:
-            out.append(f"| {label} (`{name}`) | {s2} | not run yet | | | | |")
-            continue
-        d, eps = r
-        o = d["overall"]
-        k, n = o["successes"], o["episodes"]
-        lo, hi = wilson(k, n)
-        part = "" if n == full else f", **{n} of {full} episodes**"
-        s2ms = f"{o['system2_ms']:.0f}" if o.get("system2_ms") else "—"
-        s1ms = f"{o['system1_ms']:.1f}" if o.get("system1_ms") and o["system1_ms"] >= 0.05 else (
-            "< 0.05" if o.get("system1_ms") is not None else "—")
-        out.append(f"| {label} (`{name}`) | {s2} | {pct(k / n)} ({k}/{n}){part} | {pct(lo)}–{pct(hi)} "
-                   f"| {o['mean_steps']:.0f} | {s2ms} | {s1ms} |")
-
-    out.append("")
-    for name, label, _ in ROWS:
-        r = rows[name]
-        if r is None or name == "expert":
-            continue
-        d = r[0]
-        tasks = sorted(d["per_task"], key=lambda c: -c["success_rate"])
-        zero = [c["task"] for c in tasks if c["successes"] == 0]
-        some = ", ".join(f"{c['task']} {pct(c['success_rate'])}" for c in tasks if c["successes"] > 0)
-        cams = " / ".join(f"{pct(sum(e for (t, cam, sd), e in r[1].items() if cam == c) / max(1, sum(1 for k in r[1] if k[1] == c)))}"
-                          for c in d["cameras"])
-        out.append(f"- {label} (`{name}`) by task: {some or 'none'}"
-                   + (f"; 0%: {', '.join(zero)}" if zero else "")
-                   + f". By camera ({' / '.join(d['cameras'])}): {cams}.")
-
-    out += ["", "Latencies (ms): the median over the row's episodes of each episode's median per System-2 forecast "
-            "(all its U-Net calls) and per System-1 step, with two episodes sharing the 2 cores of the machine.",
-            "", "Targets (paired rows compare the same episodes; *A only* / *B only*: episodes one solves and "
-            "the other does not; p: exact two-sided sign test on those):", ""]
-
-    def rate(name):
-        r = rows[name]
-        return None if r is None else (r[0]["overall"]["successes"], r[0]["overall"]["episodes"])
-
-    for name, label, goal in (("ltm-s_student", "LTM-S", 0.60), ("ltm-h_student", "LTM-H", 0.50)):
-        kn = rate(name)
-        if kn is None:
-            out.append(f"- {label} ≥ {pct(goal)}: not run yet")
-        else:
-            met = "met" if kn[0] / kn[1] >= goal else "**not met**"
-            out.append(f"- {label} ≥ {pct(goal)}: {pct(kn[0] / kn[1])} ({kn[0]}/{kn[1]}), {met}")
-
-    def compare(an, bn, what, ok):
-        ra, rb = rows[an], rows[bn]
-        if ra is None or rb is None:
-            missing = " and ".join(f"`{n}`" for n, r in ((an, ra), (bn, rb)) if r is None)
-            out.append(f"- {what}: {missing} not run yet")
-            return
-        keys, a_only, b_only = paired(ra[1], rb[1])
-        ka = sum(ra[1][k] for k in keys)
-        kb = sum(rb[1][k] for k in keys)
-        n = len(keys)
-        verdict = ok(ka / n, kb / n)
-        out.append(f"- {what}: {pct(ka / n)} vs {pct(kb / n)} on {n} shared episodes ({ka} vs {kb}; "
-                   f"`{an}` only {a_only}, `{bn}` only {b_only}, p = {sign_test(a_only, b_only):.2g}), {verdict}")
-
-    beats = lambda x, y: "met" if x > y else "**not met**"  # noqa: E731
-    compare("ltm-s_student", "sys1-only", "LTM-S beats `sys1-only`", beats)
-    compare("ltm-h_student", "sys1-only", "LTM-H beats `sys1-only`", beats)
-    compare("ltm-h_student", "ltm-h_student_prev-zero", "prev motion from the core's flow ≥ zero",
-            lambda x, y: "met" if x >= y else "**not met**")
-    compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)",
-            lambda x, y: "met" if x >= y - 0.05 else "**not met**")
-    compare("ltm-h_student", "ltm-h_student-quant", "int8 weights (student vs student-quant)",
-            lambda x, y: f"difference {100 * (y - x):+.1f} points")
-
-    text = "\n".join(out) + "\n"
-    if a.out:
-        a.out.write_text(text)
-        print("wrote", a.out, file=sys.stderr)
-    else:
-        sys.stdout.write(text)
+    # every check before anything is written
+    readme = None
     if a.readme:
-        readme = TRAINED.parent.parent / "README.md"
-        r = readme.read_text()
-        begin, end = "<!-- grid_summary -->\n", "<!-- /grid_summary -->"
-        if r.count(begin) != 1 or r.count(end) != 1 or r.index(begin) > r.index(end):
-            raise SystemExit(f"{readme}: needs one `{begin.strip()}` line, then one `{end}` line")
-        new = r[:r.index(begin) + len(begin)] + text + r[r.index(end):]
-        if new != r:
-            readme.write_text(new)
-            print("updated", readme, file=sys.stderr)
+        r = README.read_text()
+        if r.count(MARK_BEGIN) != 1 or r.count(MARK_END) != 1 or r.index(MARK_BEGIN) > r.index(MARK_END):
+            raise SystemExit(f"{README}: needs one `{MARK_BEGIN.strip()}` line, then one `{MARK_END}` line")
+        readme = r[:r.index(MARK_BEGIN) + len(MARK_BEGIN)] + text + r[r.index(MARK_END):]
+    cards = sorted(TRAINED.glob("MODEL_CARD_*.md")) if a.cards else []
+    if a.cards and not cards:
+        raise SystemExit(f"no model cards in {TRAINED}")
+
+    if not (a.readme or a.cards):
+        sys.stdout.write(text)
+    if readme is not None and readme != README.read_text():
+        README.write_text(readme)
+        print("updated", README, file=sys.stderr)
     if a.cards:
-        cards = sorted(TRAINED.glob("MODEL_CARD_*.md"))
-        if not cards:
-            raise SystemExit(f"no model cards in {TRAINED}")
+        if not CLOSED_LOOP.exists() or CLOSED_LOOP.read_text() != text:
+            CLOSED_LOOP.write_text(text)
+            print("updated", CLOSED_LOOP, file=sys.stderr)
         for c in cards:
             refresh_card(c, text)
 
