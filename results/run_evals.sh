@@ -8,10 +8,11 @@ cd "$(dirname "$0")/.."
 H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
-# grid/ rows keep an episode log (results/grid/NAME.jsonl): a stopped run resumes where it was
+# grid/ and val/ rows keep an episode log (results/grid/NAME.jsonl): a stopped run resumes where it was
 run() {
   local name=$1; shift; echo "== $name: $*"
-  local log=(); [[ $name == grid/* ]] && log=(--log "results/$name.jsonl")
+  mkdir -p "results/$(dirname "$name")"
+  local log=(); [[ $name == grid/* || $name == val/* ]] && log=(--log "results/$name.jsonl")
   $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" "${log[@]}" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"
 }
 declare -A E=(
@@ -29,6 +30,10 @@ declare -A E=(
   [ltm-s_student_4step]="--policy ltm-s --model student --steps 4 $ALL --seeds 0..2"
   [ltm-h_student_1call_k5]="--policy ltm-h --model student --steps 1 --steps-offset 750 --k 5 $ALL --seeds 0..2"
   [ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 0..1"
+  # validation seeds 50..53 (in no training root, 144 episodes, ~15 min a learned row): choose models and
+  # settings here from session 8 on, never on the grid; results/val/, not in the default list
+  [val/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 50..54"
+  [val/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 50..54"
   # the 25-seed grid (seeds 100..124: never in any training root); results/grid/, not in the default list
   [grid/expert]="--policy expert $ALL --seeds 100..125"
   [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
