@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Traces of one seed's episodes (every task × camera), summarised: how each ended, how many
+forecasts, early replans (stalled / converged), windows where the hand barely moved, and the
+forecast finger-gap change (now − then, cm) of the first forecasts.
+
+    cargo build --release -p ltm-host
+    python3 results/trace_stats.py --seed 2 [--policy ltm-h] [--model student] [--out /tmp/traces]
+
+Each episode is `target/release/host run --sim … --trace FILE` (one core, ~15 s a failing
+episode); the traces and GIFs stay in --out. Standard library only.
+"""
+import argparse
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+TASKS = ["button-top", "button-front", "door-open", "door-close", "drawer-open", "drawer-close", "push",
+         "pick-place-bowl", "pick-place-tray", "faucet-turn", "pick-red", "pick-blue"]
+CAMERAS = ["corner_left", "corner_right", "top"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, required=True)
+    ap.add_argument("--policy", default="ltm-h", choices=["ltm-h", "ltm-s"])
+    ap.add_argument("--model", default="student")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/ltm-traces"))
+    ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated (default: all)")
+    ap.add_argument("--cameras", default=",".join(CAMERAS), help="comma-separated (default: all)")
+    ap.add_argument("--first", type=int, default=3, help="finger-gap changes of this many first forecasts")
+    a = ap.parse_args()
+    host = ROOT / "target" / "release" / "host"
+    if not host.exists():
+        raise SystemExit(f"{host}: build it first (cargo build --release -p ltm-host)")
+    a.out.mkdir(parents=True, exist_ok=True)
+
+    print(f"`python3 results/trace_stats.py --seed {a.seed} --policy {a.policy} --model {a.model}`\n")
+    print("| task | camera | outcome | steps | forecasts | stalled | converged | still windows | finger gap change (cm) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for t in a.tasks.split(","):
+        for c in a.cameras.split(","):
+            stem = a.out / f"{t}_{c}_s{a.seed}"
+            trace = stem.with_suffix(".jsonl")
+            r = subprocess.run([str(host), "run", "--sim", "--task", t, "--camera", c, "--seed", str(a.seed),
+                                "--policy", a.policy, "--model", a.model, "--trace", str(trace),
+                                "--out", str(stem.with_suffix(".gif"))], capture_output=True, text=True)
+            m = re.search(r"→ (\w+) after (\d+) steps", r.stdout + r.stderr)
+            if r.returncode != 0 or not m:
+                print(f"{t} {c}: host run failed (rc {r.returncode}): {(r.stderr or r.stdout).strip()[-300:]}",
+                      file=sys.stderr)
+                continue
+            ev = [json.loads(line) for line in trace.read_text().splitlines() if line.strip()]
+            plans = [e for e in ev if e.get("plan")]
+            replans = [e.get("reason") for e in ev if e.get("event") == "replan"]
+            # the hand moved under 1 cm from one forecast to the one after next
+            still = sum(1 for p, q in zip(plans, plans[2:])
+                        if sum((x - y) ** 2 for x, y in zip(p["ee"], q["ee"])) ** 0.5 < 0.01)
+            gaps = [round(100 * (p["plan"]["finger_gap"][0] - p["plan"]["finger_gap"][1]), 1)
+                    for p in plans if p["plan"].get("finger_gap")][:a.first]
+            print(f"| {t} | {c} | {m.group(1)} | {m.group(2)} | {len(plans)} | {replans.count('Stalled')} "
+                  f"| {replans.count('Converged')} | {still} | {', '.join(map(str, gaps))} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
