@@ -113,7 +113,7 @@ def forecast_source(d):
 
 
 def closed_loop_lines():
-    """The closed-loop grid table (`python3 results/grid_summary.py --out models/trained/closed_loop.md`)."""
+    """The closed-loop grid table (written by `python3 results/grid_summary.py --cards`)."""
     p = OUT / "closed_loop.md"
     return ["", "## Closed loop (all policies)", "", p.read_text().strip()] if p.exists() else []
 

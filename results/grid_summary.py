@@ -143,8 +143,9 @@ def summary(rows):
                    + partial(name, eps))
 
     out += ["", "Latencies (ms): the median over the row's episodes of each episode's median per System-2 forecast "
-            "(all its U-Net calls) and per System-1 step, with two episodes sharing the 2 cores of the machine. "
-            "LTM-H's System 1 is geometry, not a network, hence its ~0 ms.",
+            "(all its U-Net calls) and per System-1 step, with the row's two episode threads on the 2 cores. "
+            "The System-1 column times the per-step action only: LTM-H's lift and fits run once per forecast "
+            "and are not in it.",
             "", "Targets. A comparison of two rows is paired: it counts only the episodes (task, camera, seed) both "
             "rows played, how many each solves that the other does not, and the exact two-sided sign test p on "
             "those; p ≥ 0.05 means the difference is within chance.", ""]

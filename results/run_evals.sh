@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The closed-loop numbers in README.md: every table there comes from one line below.
 # Held-out seeds (training used seeds >= 5). Each line writes results/<name>.{json,md}.
-#   bash results/run_evals.sh [names...]      (default: all but the grid/ rows)
+#   bash results/run_evals.sh [names...]      (default: all but the grid/ and val/ rows)
 # The grid/ rows are the 25-seed grid (900 episodes each; ~1 h or more of both cores for a learned policy).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
-# grid/ and val/ rows keep an episode log (results/grid/NAME.jsonl): a stopped run resumes where it was
+# grid/ and val/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
 run() {
   local name=$1; shift; echo "== $name: $*"
   mkdir -p "results/$(dirname "$name")"

@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Traces of one seed's episodes (every task × camera), summarised: how each ended, how many
-forecasts, early replans (stalled / converged), windows where the hand barely moved, and the
-forecast finger-gap change (now − then, cm) of the first forecasts.
+forecasts, early replans (stalled / converged), idle forecasts (after which the hand moved less
+than 1 cm before the next forecast), and LTM-H's forecast finger-gap change (now − then, cm;
+`–` where the fingers were not seen) of the first --first forecasts. The hand position at each forecast is in the trace's `ee`.
 
     cargo build --release -p ltm-host
-    python3 results/trace_stats.py --seed 2 [--policy ltm-h] [--model student] [--out /tmp/traces]
+    python3 results/trace_stats.py --seed 2 --first 12 > results/traces/ltm-h_student_seed2.md
 
 Each episode is `target/release/host run --sim … --trace FILE` (one core, ~15 s a failing
 episode); the traces and GIFs stay in --out. Standard library only.
@@ -22,6 +23,10 @@ TASKS = ["button-top", "button-front", "door-open", "door-close", "drawer-open",
 CAMERAS = ["corner_left", "corner_right", "top"]
 
 
+def dist(p, q):
+    return sum((x - y) ** 2 for x, y in zip(p, q)) ** 0.5
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, required=True)
@@ -37,8 +42,11 @@ def main():
         raise SystemExit(f"{host}: build it first (cargo build --release -p ltm-host)")
     a.out.mkdir(parents=True, exist_ok=True)
 
-    print(f"`python3 results/trace_stats.py --seed {a.seed} --policy {a.policy} --model {a.model}`\n")
-    print("| task | camera | outcome | steps | forecasts | stalled | converged | still windows | finger gap change (cm) |")
+    print(f"`python3 results/trace_stats.py --seed {a.seed} --policy {a.policy} --model {a.model} --first {a.first}`"
+          + ("" if a.tasks == ",".join(TASKS) else f" `--tasks {a.tasks}`")
+          + ("" if a.cameras == ",".join(CAMERAS) else f" `--cameras {a.cameras}`") + "\n")
+    print("| task | camera | outcome | steps | forecasts | stalled replans | converged replans "
+          "| idle forecasts | finger gap change of the first forecasts (cm) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for t in a.tasks.split(","):
         for c in a.cameras.split(","):
@@ -47,21 +55,22 @@ def main():
             r = subprocess.run([str(host), "run", "--sim", "--task", t, "--camera", c, "--seed", str(a.seed),
                                 "--policy", a.policy, "--model", a.model, "--trace", str(trace),
                                 "--out", str(stem.with_suffix(".gif"))], capture_output=True, text=True)
-            m = re.search(r"→ (\w+) after (\d+) steps", r.stdout + r.stderr)
+            m = re.search(r"→ (\w+)(?::.*?)? after (\d+) steps", r.stdout + r.stderr)
             if r.returncode != 0 or not m:
                 print(f"{t} {c}: host run failed (rc {r.returncode}): {(r.stderr or r.stdout).strip()[-300:]}",
                       file=sys.stderr)
                 continue
             ev = [json.loads(line) for line in trace.read_text().splitlines() if line.strip()]
-            plans = [e for e in ev if e.get("plan")]
+            forecasts = [e for e in ev if e.get("event") == "forecast"]
             replans = [e.get("reason") for e in ev if e.get("event") == "replan"]
-            # the hand moved under 1 cm from one forecast to the one after next
-            still = sum(1 for p, q in zip(plans, plans[2:])
-                        if sum((x - y) ** 2 for x, y in zip(p["ee"], q["ee"])) ** 0.5 < 0.01)
-            gaps = [round(100 * (p["plan"]["finger_gap"][0] - p["plan"]["finger_gap"][1]), 1)
-                    for p in plans if p["plan"].get("finger_gap")][:a.first]
-            print(f"| {t} | {c} | {m.group(1)} | {m.group(2)} | {len(plans)} | {replans.count('Stalled')} "
-                  f"| {replans.count('Converged')} | {still} | {', '.join(map(str, gaps))} |", flush=True)
+            # forecasts after which the hand moved less than 1 cm before the next one
+            idle = sum(1 for f, g in zip(forecasts, forecasts[1:]) if dist(f["ee"], g["ee"]) < 0.01)
+            gaps = []
+            for f in forecasts[:a.first]:
+                g = (f.get("plan") or {}).get("finger_gap")
+                gaps.append("–" if not g else f"{100 * (g[0] - g[1]):.1f}")
+            print(f"| {t} | {c} | {m.group(1)} | {m.group(2)} | {len(forecasts)} | {replans.count('Stalled')} "
+                  f"| {replans.count('Converged')} | {idle} | {', '.join(gaps)} |", flush=True)
 
 
 if __name__ == "__main__":
