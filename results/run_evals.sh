@@ -49,6 +49,9 @@ declare -A E=(
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_student_1call ltm-s_student_1call ltm-h_student_4step ltm-s_student_4step ltm-h_student_1call_k5 ltm-h_teacher4 ltm-h_teacher25)
 for n in "${names[@]}"; do
+  [[ -v "E[$n]" ]] || { echo "run_evals.sh: no row named '$n'; rows: $(printf '%s\n' "${!E[@]}" | sort | tr '\n' ' ')" >&2; exit 2; }
+done
+for n in "${names[@]}"; do
   # shellcheck disable=SC2086
   run "$n" ${E[$n]}
 done
