@@ -5,8 +5,9 @@ Reads results/grid/NAME.json (written by `bash results/run_evals.sh grid/NAME`),
 every row that exists (success with a 95 % Wilson interval, mean steps, median latencies), each
 learned row by task and camera, then each target, paired where two rows are compared (the same
 task × camera × seed episodes: wins each way and an exact two-sided sign test on the episodes
-one row solves and the other does not). A row with fewer than the grid's 900 episodes is marked
-partial wherever it appears. Standard library only.
+one row solves and the other does not). The grid (tasks, cameras, seeds) is what the rows' JSON
+says they were asked for; every row must have been asked for the same one, and a row with fewer
+episodes than that is marked partial wherever it appears. Standard library only.
 
     python3 results/grid_summary.py                     # to stdout
     python3 results/grid_summary.py --readme --cards    # refresh README.md and the model cards
@@ -32,8 +33,9 @@ SECTION = "## Closed loop (all policies)"
 GOLDEN = "Golden I/O ("
 MARK_BEGIN, MARK_END = "<!-- grid_summary -->\n", "<!-- /grid_summary -->"
 
-TASKS, CAMERAS, SEEDS = 12, 3, range(100, 125)
-FULL = TASKS * CAMERAS * len(SEEDS)
+# the grid every row was asked for (`tasks`, `cameras`, `seeds` of the JSON), set by main() from the rows
+TASKS, CAMERAS, SEEDS = [], [], []
+FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit)"
 S1 = "ViT-T"
@@ -48,7 +50,7 @@ ROWS = [
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=zero k=10"),
     ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
      "ltm-h model=student-quant steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps", H1, "ltm-h model=teacher steps=4 prev-flow=core k=10"),
+    ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps (only the student was fine-tuned on recorded motion)", H1, "ltm-h model=teacher steps=4 prev-flow=core k=10"),
     ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1,
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
@@ -92,9 +94,31 @@ def load(name, want):
         raise SystemExit(f"{p}: an episode appears twice")
     if not eps:
         raise SystemExit(f"{p}: no episodes")
-    if not {s for _, _, s in eps} <= set(SEEDS):
-        raise SystemExit(f"{p}: seeds outside the grid's {SEEDS.start}..{SEEDS.stop - 1}")
+    asked = (d["tasks"], d["cameras"], d["seeds"])
+    if not all(asked) or any(len(set(x)) != len(x) for x in asked):
+        raise SystemExit(f"{p}: the tasks, cameras and seeds asked for must be non-empty and distinct")
+    if not {(t, c, s) for t, c, s in eps} <= {(t, c, s) for t in asked[0] for c in asked[1] for s in asked[2]}:
+        raise SystemExit(f"{p}: an episode outside the tasks × cameras × seeds it was asked for")
     return d, eps
+
+
+def set_grid(rows):
+    """The grid the rows were asked for; every loaded row must agree (a row run on other seeds or
+    tasks would not compare)."""
+    global TASKS, CAMERAS, SEEDS, FULL
+    asked = {name: (r[0]["tasks"], r[0]["cameras"], r[0]["seeds"]) for name, r in rows.items() if r}
+    first = next(iter(asked))
+    for name, a in asked.items():
+        if a != asked[first]:
+            raise SystemExit(f"{GRID / (name + '.json')}: asked for another grid than {first}.json "
+                             "(tasks, cameras or seeds differ)")
+    TASKS, CAMERAS, SEEDS = (list(x) for x in asked[first])
+    FULL = len(TASKS) * len(CAMERAS) * len(SEEDS)
+
+
+def seed_span():
+    s = sorted(SEEDS)
+    return f"{s[0]}–{s[-1]}" if s == list(range(s[0], s[-1] + 1)) else ", ".join(map(str, s))
 
 
 def partial(name, eps):
@@ -102,7 +126,7 @@ def partial(name, eps):
 
 
 def summary(rows):
-    out = [f"Closed loop on the 25-seed grid (seeds {SEEDS.start}–{SEEDS.stop - 1}, {TASKS} tasks × {CAMERAS} "
+    out = [f"Closed loop on the {len(SEEDS)}-seed grid (seeds {seed_span()}, {len(TASKS)} tasks × {len(CAMERAS)} "
            f"cameras = {FULL} episodes a row; `python3 results/grid_summary.py`, each row from "
            "`bash results/run_evals.sh grid/NAME`):", "",
            "| policy (`grid/NAME`) | System 2 | System 1 | success | 95 % interval | mean steps | System 2 ms | System 1 ms |",
@@ -230,6 +254,7 @@ def main():
     rows = {name: load(name, want) for name, *_, want in ROWS}
     if all(r is None for r in rows.values()):
         raise SystemExit(f"no grid results in {GRID}")
+    set_grid(rows)
     text = summary(rows)
 
     # every check before anything is written

@@ -18,9 +18,19 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-TASKS = ["button-top", "button-front", "door-open", "door-close", "drawer-open", "drawer-close", "push",
-         "pick-place-bowl", "pick-place-tray", "faucet-turn", "pick-red", "pick-blue"]
-CAMERAS = ["corner_left", "corner_right", "top"]
+
+
+def suite(host):
+    """The tasks and cameras of the sim, as `host sim tasks` lists them."""
+    r = subprocess.run([str(host), "sim", "tasks"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{host} sim tasks failed (rc {r.returncode}): {r.stderr.strip()[-300:]}")
+    lines = r.stdout.splitlines()
+    tasks = [ln.split("|")[1].strip() for ln in lines if ln.startswith("| ") and not ln.startswith("| task |")]
+    cams = [ln.split(":", 1)[1] for ln in lines if ln.startswith("cameras:")]
+    if not tasks or len(cams) != 1:
+        raise SystemExit(f"{host} sim tasks: no task table or no `cameras:` line in its output")
+    return tasks, [c.strip() for c in cams[0].split(",")]
 
 
 def dist(p, q):
@@ -33,23 +43,30 @@ def main():
     ap.add_argument("--policy", default="ltm-h", choices=["ltm-h", "ltm-s"])
     ap.add_argument("--model", default="student")
     ap.add_argument("--out", type=Path, default=Path("/tmp/ltm-traces"))
-    ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated (default: all)")
-    ap.add_argument("--cameras", default=",".join(CAMERAS), help="comma-separated (default: all)")
+    ap.add_argument("--tasks", default="all", help="comma-separated, or all (`host sim tasks`)")
+    ap.add_argument("--cameras", default="all", help="comma-separated, or all")
     ap.add_argument("--first", type=int, default=3, help="finger-gap changes of this many first forecasts")
     a = ap.parse_args()
     host = ROOT / "target" / "release" / "host"
     if not host.exists():
         raise SystemExit(f"{host}: build it first (cargo build --release -p ltm-host)")
     a.out.mkdir(parents=True, exist_ok=True)
+    all_tasks, all_cams = suite(host)
+    tasks = all_tasks if a.tasks == "all" else a.tasks.split(",")
+    cams = all_cams if a.cameras == "all" else a.cameras.split(",")
+    for what, got, known in (("task", tasks, all_tasks), ("camera", cams, all_cams)):
+        bad = [x for x in got if x not in known]
+        if bad:
+            raise SystemExit(f"unknown {what} {', '.join(bad)}; the sim has: {', '.join(known)}")
 
     print(f"`python3 results/trace_stats.py --seed {a.seed} --policy {a.policy} --model {a.model} --first {a.first}`"
-          + ("" if a.tasks == ",".join(TASKS) else f" `--tasks {a.tasks}`")
-          + ("" if a.cameras == ",".join(CAMERAS) else f" `--cameras {a.cameras}`") + "\n")
+          + ("" if tasks == all_tasks else f" `--tasks {','.join(tasks)}`")
+          + ("" if cams == all_cams else f" `--cameras {','.join(cams)}`") + "\n")
     print("| task | camera | outcome | steps | forecasts | stalled replans | converged replans "
           "| idle forecasts | finger gap change of the first forecasts (cm) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for t in a.tasks.split(","):
-        for c in a.cameras.split(","):
+    for t in tasks:
+        for c in cams:
             stem = a.out / f"{t}_{c}_s{a.seed}"
             trace = stem.with_suffix(".jsonl")
             r = subprocess.run([str(host), "run", "--sim", "--task", t, "--camera", c, "--seed", str(a.seed),
