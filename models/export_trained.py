@@ -154,9 +154,9 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
                      f"{vals[-1]['val_loss'] if vals else float('nan'):.4f}")
         ta = ck["args"]
         init = f" --init {ta['init']}" if ta.get("init") else ""
-        lines.append(f"- command: `models/.venv/bin/python models/train_system2.py --data {ta['data']} --out {ta['out']}"
+        lines.append(f"- command (run in `models/`, where its paths are): `(cd models && .venv/bin/python train_system2.py --data {ta['data']} --out {ta['out']}"
                      f"{init} --signal-scale {ta.get('signal_scale', 1.0):g} --iters {ta['iters']} --batch {ta['batch']} "
-                     f"--threads {ta['threads']}` (resumable: `--resume OUT/ckpt.pt`)")
+                     f"--threads {ta['threads']})` (resumable: `--resume OUT/ckpt.pt`)")
     else:
         ta = ck["args"]
         if ta.get("objective", "teacher") == "data":
@@ -174,8 +174,8 @@ def system2_card(a, ck, unet, f, name, variant, steps, prediction, files):
                         if ta.get(k) is not None and (k != "objective" or ta[k] != "teacher"))
         if ta.get("moving_weight") and "moving_threshold_px" not in ta:
             extra += " --moving-threshold-px 0.0625"  # what that run did (see moving_rule)
-        lines.append(f"- command: `models/.venv/bin/python models/distill_system2.py --data {ta['data']} "
-                     f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}{extra}`")
+        lines.append(f"- command (run in `models/`, where its paths are): `(cd models && .venv/bin/python distill_system2.py --data {ta['data']} "
+                     f"--teacher {ta['teacher']} --out {ta['out']} --iters {ta['iters']}{extra})`")
     lines += data_lines(ck["args"]["data"]) + [f"- {x}" for x in a.lineage]
     metrics = OUT / "metrics_system2.md"
     if metrics.exists():

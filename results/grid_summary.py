@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The 25-seed grid in one table, and the issue's targets checked on it.
 
-Reads results/grid/NAME.json (written by `bash results/run_evals.sh grid/NAME`), prints Markdown:
+Reads results/grid/NAME.json (written by `bash results/run_evals.sh grid/NAME`; `--dir results/val` for
+the validation rows), prints Markdown:
 every row that exists (success with a 95 % Wilson interval, mean steps, median latencies), each
 learned row by task and camera, then each target, paired where two rows are compared (the same
 task × camera × seed episodes: wins each way and an exact two-sided sign test on the episodes
@@ -81,7 +82,7 @@ def pct(k, n):
 
 
 def load(name, want):
-    p = GRID / f"{name}.json"
+    p = GRID / f"{name}.json"  # GRID: set by main() from --dir
     if not p.exists():
         return None
     d = json.loads(p.read_text())
@@ -116,6 +117,10 @@ def set_grid(rows):
     FULL = len(TASKS) * len(CAMERAS) * len(SEEDS)
 
 
+def dir_flag():
+    return "" if GRID == HERE / "grid" else f" --dir results/{GRID.name}"
+
+
 def seed_span():
     s = sorted(SEEDS)
     return f"{s[0]}–{s[-1]}" if s == list(range(s[0], s[-1] + 1)) else ", ".join(map(str, s))
@@ -127,9 +132,9 @@ def partial(name, eps):
 
 def summary(rows):
     out = [f"Closed loop on the {len(SEEDS)}-seed grid (seeds {seed_span()}, {len(TASKS)} tasks × {len(CAMERAS)} "
-           f"cameras = {FULL} episodes a row; `python3 results/grid_summary.py`, each row from "
-           "`bash results/run_evals.sh grid/NAME`):", "",
-           "| policy (`grid/NAME`) | System 2 | System 1 | success | 95 % interval | mean steps | System 2 ms | System 1 ms |",
+           f"cameras = {FULL} episodes a row; `python3 results/grid_summary.py{dir_flag()}`, each row from "
+           f"`bash results/run_evals.sh {GRID.name}/NAME`):", "",
+           f"| policy (`{GRID.name}/NAME`) | System 2 | System 1 | success | 95 % interval | mean steps | System 2 ms | System 1 ms |",
            "|---|---|---|---|---|---|---|---|"]
     for name, label, s2, s1, _ in ROWS:
         r = rows[name]
@@ -245,11 +250,17 @@ def refresh_card(path, body):
 
 
 def main():
+    global GRID
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dir", type=Path, default=GRID,
+                    help="the rows' folder (default results/grid; results/val for the validation rows)")
     ap.add_argument("--readme", action="store_true", help="refresh the marked block in README.md")
     ap.add_argument("--cards", action="store_true",
                     help="write models/trained/closed_loop.md and refresh the model cards' section")
     a = ap.parse_args()
+    if a.dir.resolve() != GRID and (a.readme or a.cards):
+        raise SystemExit("--readme and --cards report the grid (results/grid) only, not --dir " + str(a.dir))
+    GRID = a.dir.resolve()
 
     rows = {name: load(name, want) for name, *_, want in ROWS}
     if all(r is None for r in rows.values()):
