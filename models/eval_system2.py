@@ -3,7 +3,7 @@ motion on held-out seeds (the validation split of ltm_data: seeds < 5 of every t
 run through onnxruntime with the core's DDIM sampler (leading spacing, clip 1, η = 0).
 
 Run:  models/.venv/bin/python models/eval_system2.py --data models/data/sim64 --pairs 96 \\
-          --model teacher:25 --model teacher:4 --model student:4 --model student-int8w:4
+          --model teacher:25 --model teacher:4 --model student:4 --model student-quant:4
 A model spec is NAME:STEPS or NAME:STEPS@OFFSET (every timestep + OFFSET, diffusers'
 `steps_offset`; `student:1@750` is the 4-step student's first step alone) with NAME a
 manifest variant (models/trained/manifest.json), a path
