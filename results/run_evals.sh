@@ -44,10 +44,11 @@ declare -A E=(
   [grid/ltm-h_student_prev-zero]="--policy ltm-h --model student --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 100..125"
   [grid/ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 100..125"
+  # the 25-step teacher (~2 s a forecast), not in the default list; its only result is the session-2 teacher's, results/session2/
   [ltm-h_teacher25]="--policy ltm-h --model teacher --steps 25 --tasks button-top,drawer-close,pick-blue,door-close --cameras top --seeds 0..2"
 )
 names=("$@")
-[ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_student_1call ltm-s_student_1call ltm-h_student_4step ltm-s_student_4step ltm-h_student_1call_k5 ltm-h_teacher4 ltm-h_teacher25)
+[ ${#names[@]} -eq 0 ] && names=(expert ltm-h_oracle ltm-s_oracle sys1-only ltm-h_student ltm-s_student ltm-h_student_prev-zero ltm-h_student-quant ltm-h_student_1call ltm-s_student_1call ltm-h_student_4step ltm-s_student_4step ltm-h_student_1call_k5 ltm-h_teacher4)
 for n in "${names[@]}"; do
   [[ -v "E[$n]" ]] || { echo "run_evals.sh: no row named '$n'; rows: $(printf '%s\n' "${!E[@]}" | sort | tr '\n' ' ')" >&2; exit 2; }
 done
