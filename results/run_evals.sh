@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The closed-loop numbers in README.md: every table there comes from one line below.
 # Held-out seeds (training used seeds >= 5). Each line writes results/<name>.{json,md}.
-#   bash results/run_evals.sh [names...]      (default: all but the grid/ and val/ rows)
+#   bash results/run_evals.sh [names...]      (default: all but the grid/ and val/ rows and ltm-h_teacher25)
 # The grid/ rows are the 25-seed grid (900 episodes each; ~1 h or more of both cores for a learned policy).
 set -euo pipefail
 cd "$(dirname "$0")/.."
