@@ -2,7 +2,7 @@
 # The closed-loop numbers in README.md: every table there comes from one line below.
 # Held-out seeds (training used seeds >= 5). Each line writes results/<name>.{json,md}.
 #   bash results/run_evals.sh [names...]      (default: all but the grid/ and val/ rows and ltm-h_teacher25)
-# The grid/ rows are the 25-seed grid (900 episodes each; ~1 h or more of both cores for a learned policy).
+# The grid/ rows are the 25-seed grid (900 episodes each; 0.5–3 h of both cores for a learned policy, the teacher row ~3 h).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 H=target/release/host
