@@ -87,3 +87,125 @@ class VitT(nn.Module):
 
 def n_params(m):
     return sum(p.numel() for p in m.parameters())
+
+
+# ---------------------------------------------------------------------------------------------
+# System 2, fast form (issue 19): no feature map at 64x64, FiLM conditioning on the sentence.
+#
+# The diffusers U-Net above spends most of its time in 32-channel convolutions at 64x64 and in
+# cross-attention to a single 384-d token, which is a spatially constant bias. This network
+# folds 2x2 pixels into channels (pixel-unshuffle) at the stem and unfolds them at the head
+# (pixel-shuffle), conditions every residual block on the sentence and the timestep by a
+# per-channel scale and shift (FiLM), and keeps one self-attention block at the coarsest level
+# (8x8 tokens at 64 px) for scene-wide context. Same contract as the diffusers U-Net:
+# sample [B,7,H,W], timestep [B], text [B,1,384] -> [B,2,H,W]. `models/bench_system2.py`
+# measured it against the alternatives.
+# ---------------------------------------------------------------------------------------------
+
+import math
+
+
+def timestep_features(t, dim=64):
+    """Sinusoidal timestep features [B, dim] (t in [0, 1000))."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32) / half)
+    a = t.float().view(-1, 1) * freqs.view(1, -1)
+    return torch.cat([torch.sin(a), torch.cos(a)], dim=1)
+
+
+class FilmRes(nn.Module):
+    """GroupNorm-SiLU-conv, FiLM from the condition vector, GroupNorm-SiLU-conv, residual."""
+
+    def __init__(self, cin, cout, cond_dim, groups=8):
+        super().__init__()
+        self.n1 = nn.GroupNorm(groups, cin)
+        self.c1 = nn.Conv2d(cin, cout, 3, padding=1)
+        self.n2 = nn.GroupNorm(groups, cout)
+        self.film = nn.Linear(cond_dim, 2 * cout)
+        self.c2 = nn.Conv2d(cout, cout, 3, padding=1)
+        self.skip = nn.Conv2d(cin, cout, 1) if cin != cout else nn.Identity()
+        nn.init.zeros_(self.c2.weight)
+        nn.init.zeros_(self.c2.bias)
+
+    def forward(self, x, cond):
+        h = self.c1(nn.functional.silu(self.n1(x)))
+        s, b = self.film(cond).unsqueeze(-1).unsqueeze(-1).chunk(2, dim=1)
+        h = self.n2(h) * (1 + s) + b
+        return self.skip(x) + self.c2(nn.functional.silu(h))
+
+
+class SpatialAttention(nn.Module):
+    """Self-attention over the H*W positions of a feature map (pre-norm, residual)."""
+
+    def __init__(self, dim, heads, groups=8):
+        super().__init__()
+        self.heads = heads
+        self.norm = nn.GroupNorm(groups, dim)
+        self.qkv = nn.Conv2d(dim, 3 * dim, 1)
+        self.proj = nn.Conv2d(dim, dim, 1)
+        nn.init.zeros_(self.proj.weight)
+        nn.init.zeros_(self.proj.bias)
+
+    def forward(self, x):
+        b, c, h, w = x.shape
+        q, k, v = self.qkv(self.norm(x)).reshape(b, 3, self.heads, c // self.heads, h * w).unbind(1)
+        att = torch.softmax(q.transpose(-2, -1) @ k * (c // self.heads) ** -0.5, dim=-1)  # [b, heads, hw, hw]
+        o = (v @ att.transpose(-2, -1)).reshape(b, c, h, w)
+        return x + self.proj(o)
+
+
+class MotionUNet(nn.Module):
+    """The fast System-2 U-Net. `widths` are the channels at the three levels below the stem
+    (H/u, H/2u, H/4u for unshuffle factor u); `depth` residual blocks per level and side."""
+
+    def __init__(self, widths=(64, 96, 160), unshuffle=2, depth=1, heads=4, cond_dim=256, attention=True):
+        super().__init__()
+        self.config = {"arch": "motion_unet", "widths": list(widths), "unshuffle": unshuffle, "depth": depth,
+                       "heads": heads, "cond_dim": cond_dim, "attention": attention}
+        u = unshuffle
+        w1, w2, w3 = widths
+        self.unshuffle = nn.PixelUnshuffle(u) if u > 1 else nn.Identity()
+        self.stem = nn.Conv2d(C.UNET_IN_CHANNELS * u * u, w1, 3, padding=1)
+        self.cond = nn.Sequential(nn.Linear(C.TEXT_EMBED_DIM + 64, cond_dim), nn.SiLU(), nn.Linear(cond_dim, cond_dim))
+        self.down1 = nn.ModuleList([FilmRes(w1, w1, cond_dim) for _ in range(depth)])
+        self.pool1 = nn.Conv2d(w1, w2, 3, stride=2, padding=1)
+        self.down2 = nn.ModuleList([FilmRes(w2, w2, cond_dim) for _ in range(depth)])
+        self.pool2 = nn.Conv2d(w2, w3, 3, stride=2, padding=1)
+        self.mid1 = FilmRes(w3, w3, cond_dim)
+        self.attn = SpatialAttention(w3, heads) if attention else nn.Identity()
+        self.mid2 = FilmRes(w3, w3, cond_dim)
+        self.up2 = nn.ModuleList([FilmRes(w3 + w2 if i == 0 else w2, w2, cond_dim) for i in range(depth)])
+        self.up1 = nn.ModuleList([FilmRes(w2 + w1 if i == 0 else w1, w1, cond_dim) for i in range(depth)])
+        self.out_norm = nn.GroupNorm(8, w1)
+        self.out = nn.Conv2d(w1, C.UNET_OUT_CHANNELS * u * u, 3, padding=1)
+        self.shuffle = nn.PixelShuffle(u) if u > 1 else nn.Identity()
+
+    def forward(self, sample, timestep, text):
+        cond = self.cond(torch.cat([text.reshape(text.shape[0], -1), timestep_features(timestep.expand(sample.shape[0]))], 1))
+        cond = nn.functional.silu(cond)
+        h1 = self.stem(self.unshuffle(sample))
+        for b in self.down1:
+            h1 = b(h1, cond)
+        h2 = self.pool1(h1)
+        for b in self.down2:
+            h2 = b(h2, cond)
+        h = self.pool2(h2)
+        h = self.mid2(self.attn(self.mid1(h, cond)), cond)
+        h = nn.functional.interpolate(h, scale_factor=2.0, mode="nearest")
+        h = torch.cat([h, h2], 1)
+        for b in self.up2:
+            h = b(h, cond)
+        h = nn.functional.interpolate(h, scale_factor=2.0, mode="nearest")
+        h = torch.cat([h, h1], 1)
+        for b in self.up1:
+            h = b(h, cond)
+        return self.shuffle(self.out(nn.functional.silu(self.out_norm(h))))
+
+
+def make_system2(config=None, sample_size=C.PROFILE_64):
+    """A System-2 network from a checkpoint's `arch` config; None is the diffusers U-Net."""
+    if not config or config.get("arch", "diffusers_unet") == "diffusers_unet":
+        return UnetContract(make_unet(sample_size))
+    c = dict(config)
+    c.pop("arch")
+    return MotionUNet(**c)

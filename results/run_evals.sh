@@ -34,10 +34,14 @@ declare -A E=(
   # settings here from session 8 on, never on the grid; results/val/, not in the default list
   [val/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 50..54"
   [val/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 50..54"
+  [val/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 50..54"
+  [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
+  [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
   # the 25-seed grid (seeds 100..124: never in any training root); results/grid/, not in the default list
   [grid/expert]="--policy expert $ALL --seeds 100..125"
   [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 100..125"
+  [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"

@@ -1,0 +1,132 @@
+"""Packs `host sim record` episodes into System-2 training shards (issue 19, item 3).
+
+A recorded episode holds depth, segmentation, poses and more (2–4 MB at 64 px); System 2 needs
+per pair only the frame, the previous motion, the target motion, the caption and (for the
+gripper metrics) the gripper's pixels: ~45 kB. A shard is one folder of `.npy` arrays over the
+pairs of a few hundred episodes, written under a temporary name and renamed when complete (so a
+folder without `.partial` is always whole); `train_motion.py` memory-maps shards and picks up new
+ones while it trains, so memory stays bounded by the page cache, not by the dataset.
+
+Pairs kept, as `ltm_data.System2Pairs` keeps them: frames whose target motion is not zero, plus
+the episode's last frames (zero motion when the instruction is done). The previous motion of a
+frame before k (an episode's first forecast) is zero, as the controller gives it.
+
+Run:  models/.venv/bin/python models/shard_data.py --data models/data/fresh64 --out models/data/shards/train
+      (--delete-episodes removes each episode folder once its shard is written: the simulator
+      regenerates it from its seed)
+
+Shard layout (`<out>/shard_<first-episode-hash>/`):
+  rgb.npy    uint8   [N, H, W, 3]
+  target.npy float16 [N, 2, H, W]  y(t, t+k), model space [-1, 1]
+  prev.npy   float16 [N, 2, H, W]  y(t, t-k), model space, 0 at an episode's first forecast
+  grip.npy   uint8   [N, H, W]     1 on the gripper's pixels (hand, fingers)
+  task.npy   int32   [N]           index into meta.json `tasks`
+  meta.json  {size, k_frames, motion_range, tasks: [[caption, ...], ...], episodes: [...], seeds}
+"""
+import argparse
+import hashlib
+import json
+import pathlib
+import shutil
+
+import numpy as np
+
+import ltm_contract as C
+import ltm_data
+
+
+def episode_pairs(d, k_frames_expected=None):
+    """(rgb, target, prev, grip, meta) of the kept pairs of one episode folder."""
+    meta = json.loads((d / "meta.json").read_text())
+    if abs(meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
+        raise ValueError(f"{d}: motion_range {meta['motion_range']} != contract {C.MOTION_RANGE}")
+    k = meta["k_frames"]
+    if k_frames_expected is not None and k != k_frames_expected:
+        raise ValueError(f"{d}: k_frames {k} != {k_frames_expected} of the other episodes")
+    rgb = np.load(d / "rgb.npy")
+    flow = np.load(d / "flow.npy")
+    prev = np.load(d / "flow_prev.npy")
+    seg = np.load(d / "seg.npy", mmap_mode="r")
+    side = rgb.shape[1]
+    tgt = (flow - 0.5) * 2
+    prv = (prev - 0.5) * 2
+    mag = np.sqrt(((tgt * C.MOTION_RANGE * side) ** 2).sum(1)).mean((1, 2))
+    t_max = rgb.shape[0]
+    keep = [t for t in range(t_max) if mag[t] >= ltm_data.ZERO_MOTION_PX or t + k >= t_max - 1]
+    prv[:k] = 0.0
+    ids = [i for i, n in enumerate(meta["body_names"]) if n in ltm_data.GRIPPER_BODIES]
+    grip = np.isin(seg[keep], ids).astype(np.uint8)
+    return rgb[keep], tgt[keep].astype(np.float16), prv[keep].astype(np.float16), grip, meta
+
+
+def write_shard(out, group):
+    """Writes one shard from a list of episode folders; returns its folder (or None if empty)."""
+    rgbs, tgts, prvs, grips, tasks = [], [], [], [], []
+    task_names, captions, names, seeds, k_frames = [], [], [], [], None
+    for d in group:
+        meta = json.loads((d / "meta.json").read_text())
+        if not (meta.get("success", False) or meta.get("relabelled_from")):
+            continue  # a failed expert episode (a relabelled one carries the expert's labels either way)
+        rgb, tgt, prv, grip, meta = episode_pairs(d, k_frames)
+        k_frames = meta["k_frames"]
+        if meta["task"] not in task_names:
+            task_names.append(meta["task"])
+            captions.append(list(meta["instructions"]))
+        ti = task_names.index(meta["task"])
+        rgbs.append(rgb), tgts.append(tgt), prvs.append(prv), grips.append(grip)
+        tasks.append(np.full(len(rgb), ti, np.int32))
+        names.append(str(d)), seeds.append(int(meta["seed"]))
+    if not rgbs:
+        return None
+    h = hashlib.sha1("\n".join(names).encode()).hexdigest()[:12]
+    final = out / f"shard_{h}"
+    if final.exists():
+        return final
+    tmp = out / f"shard_{h}.partial"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    np.save(tmp / "rgb.npy", np.concatenate(rgbs))
+    np.save(tmp / "target.npy", np.concatenate(tgts))
+    np.save(tmp / "prev.npy", np.concatenate(prvs))
+    np.save(tmp / "grip.npy", np.concatenate(grips))
+    np.save(tmp / "task.npy", np.concatenate(tasks))
+    (tmp / "meta.json").write_text(json.dumps({
+        "size": int(rgbs[0].shape[1]), "k_frames": k_frames, "motion_range": C.MOTION_RANGE,
+        "tasks": captions, "task_names": task_names, "episodes": names, "seeds": sorted(set(seeds)),
+        "pairs": int(sum(len(r) for r in rgbs)),
+    }))
+    tmp.replace(final)
+    return final
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", required=True, help="episode root(s), comma-separated")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--episodes-per-shard", type=int, default=200)
+    ap.add_argument("--delete-episodes", action="store_true", help="remove each episode folder once it is in a shard")
+    a = ap.parse_args()
+    out = pathlib.Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    eps = ltm_data.episodes(a.data)
+    if not eps:
+        raise SystemExit(f"no episodes under {a.data} (record some with `host sim record`)")
+    # shuffle deterministically so a shard mixes tasks and cameras
+    order = np.random.default_rng(0).permutation(len(eps))
+    eps = [eps[i] for i in order]
+    n = 0
+    for i in range(0, len(eps), a.episodes_per_shard):
+        group = eps[i:i + a.episodes_per_shard]
+        s = write_shard(out, group)
+        if s is not None:
+            m = json.loads((s / "meta.json").read_text())
+            n += m["pairs"]
+            print(f"{s.name}: {len(group)} episodes, {m['pairs']} pairs", flush=True)
+        if a.delete_episodes:
+            for d in group:
+                shutil.rmtree(d, ignore_errors=True)
+    print(f"{n} pairs in {out}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
