@@ -24,6 +24,8 @@ enum Cmd {
     Run(cli::run::Args),
     /// Success rates of a policy per task × camera over seeds.
     Eval(cli::eval::Args),
+    /// Offline forecast quality for LTM-H over recorded episodes: forecast plan vs exact-motion plan.
+    EvalForecast(cli::eval_forecast::Args),
     /// Label a video (folder of frames or GIF) and a caption as a dataset episode.
     LabelVideo(cli::label_video::Args),
 }
@@ -35,6 +37,7 @@ fn main() -> Result<()> {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
         Cmd::Eval(a) => cli::eval::run(a),
+        Cmd::EvalForecast(a) => cli::eval_forecast::run(a),
         Cmd::LabelVideo(a) => cli::label_video::run(a),
     }
 }

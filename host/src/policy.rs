@@ -126,6 +126,13 @@ pub struct AnyForecaster {
     last_ms: Option<f64>,
 }
 
+impl AnyForecaster {
+    /// Takes the duration of the last U-Net forecast (ms), if one ran since the last take.
+    pub fn take_ms(&mut self) -> Option<f64> {
+        self.last_ms.take()
+    }
+}
+
 impl Forecaster for AnyForecaster {
     fn shape(&self) -> ImageShape {
         match &self.kind {
@@ -318,7 +325,9 @@ impl Factory {
         format!("System 2: {u}; System 1: {v}; prev motion: {:?}; k = {}", self.args.prev_flow, self.args.k)
     }
 
-    fn text(&self, sentence: &str) -> Result<&'static [f16]> {
+    /// The sentence embedding of `sentence` as System 2 takes it, encoded once per sentence
+    /// and kept for the factory's life.
+    pub fn text(&self, sentence: &str) -> Result<&'static [f16]> {
         let mut texts = self.texts.lock().map_err(|_| anyhow::anyhow!("text cache poisoned"))?;
         if let Some(t) = texts.get(sentence) {
             return Ok(t);
@@ -336,11 +345,13 @@ impl Factory {
         Ok(t)
     }
 
-    fn build(&self) -> Result<&'static mut Ctl> {
+    /// A System 2 of its own, as every controller of this factory runs it (the U-Net loaded,
+    /// its buffers leaked like a controller's; `oracle`: fed by the caller before each call).
+    /// `host eval-forecast` calls it without a controller.
+    pub fn forecaster(&self) -> Result<AnyForecaster> {
         let shape = self.shape;
         let opts = RunnerOptions { threads: self.args.model_threads };
-        let zero_text: &'static [f16] = leak(f16::ZERO, TEXT_EMBED_DIM);
-        let sys2 = match &self.unet {
+        let kind = match &self.unet {
             Some(u) => {
                 let net = TractUnet::load_with(&u.path, shape, &opts)
                     .with_context(|| format!("loading System 2 {}", u.path.display()))?;
@@ -352,7 +363,14 @@ impl Factory {
             None if self.oracle => Sys2Kind::Oracle(shape, vec![]),
             None => Sys2Kind::Zero(ZeroForecast(shape)),
         };
-        let sys2 = AnyForecaster { kind: sys2, last_ms: None };
+        Ok(AnyForecaster { kind, last_ms: None })
+    }
+
+    fn build(&self) -> Result<&'static mut Ctl> {
+        let shape = self.shape;
+        let opts = RunnerOptions { threads: self.args.model_threads };
+        let zero_text: &'static [f16] = leak(f16::ZERO, TEXT_EMBED_DIM);
+        let sys2 = self.forecaster()?;
         let vit = match &self.vit {
             Some(v) => {
                 let net = TractVit::load_with(&v.path, shape, &opts)

@@ -1,6 +1,7 @@
 //! One module per `host` subcommand: a clap `Args` struct and a `run` function.
 
 pub mod eval;
+pub mod eval_forecast;
 pub mod flow;
 pub mod forecast;
 pub mod label_video;
