@@ -32,18 +32,26 @@ fn unet_denoise_step_64(c: &mut Criterion) {
     let mut g = c.benchmark_group("unet_denoise_step_64");
     g.throughput(Throughput::Elements(shape.pixels() as u64));
     g.sample_size(20).measurement_time(Duration::from_secs(4));
-    for threads in [1usize, 2] {
-        let mut unet = match TractUnet::load_with(
-            repo().join("models/trained/system2_teacher64.onnx"),
-            shape,
-            &RunnerOptions { threads },
-        ) {
-            Ok(u) => u,
-            Err(e) => panic!("{e}"),
-        };
-        g.bench_function(BenchmarkId::new("tract_f32_threads", threads), |b| {
-            b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out))
-        });
+    // the diffusers U-Net (teacher and student share it) and the fast motion U-Net, each form
+    for (name, file) in [
+        ("diffusers", "system2_teacher64.onnx"),
+        ("motion", "system2_motion64.onnx"),
+        ("motion_int8w", "system2_motion64_int8w.onnx"),
+    ] {
+        for threads in [1usize, 2] {
+            let path = repo().join("models/trained").join(file);
+            if !path.exists() {
+                println!("{file}: not exported, skipped");
+                continue;
+            }
+            let mut unet = match TractUnet::load_with(path, shape, &RunnerOptions { threads }) {
+                Ok(u) => u,
+                Err(e) => panic!("{file}: {e}"),
+            };
+            g.bench_function(BenchmarkId::new(format!("{name}_tract_f32_threads"), threads), |b| {
+                b.iter(|| unet.denoise(black_box(&input), 500, &text, &mut out))
+            });
+        }
     }
     g.finish();
 }
