@@ -125,10 +125,12 @@ def main():
         f"{wall / 3600:.1f} h wall time, fp32, {ta['threads']} thread(s)"
         + (f", median {np.median(rates):.1f} samples/s" if rates else "")
         + f"; data: shards `{ta['shards']}` (`models/record_shards.sh`: fresh expert episodes, never seeds 50-53 or 100-124)",
-        f"- command: `models/.venv/bin/python models/train_motion.py --shards {ta['shards']} --val-shards {ta['val_shards']} "
+        f"- command of the last run (in `models/`, where its paths are): `(cd models && .venv/bin/python train_motion.py "
+        f"--shards {ta['shards']} --val-shards {ta['val_shards']} "
         f"--out {ta['out']} --widths {ta['widths']} --unshuffle {ta['unshuffle']} --signal-scale {ta['signal_scale']:g} "
-        f"--iters {ta['iters']} --batch {ta['batch']} --lr {ta['lr']:g} --threads {ta['threads']}` (resumable: `--resume OUT/ckpt.pt`)",
-        f"- export: `models/.venv/bin/python models/export_motion.py --ckpt {a.ckpt}"
+        f"--iters {ta['iters']} --cooldown {ta['cooldown']:g} --batch {ta['batch']} --lr {ta['lr']:g} --threads {ta['threads']}"
+        + (f" --resume {ta['resume']}" if ta.get("resume") else "") + ")`",
+        f"- export (in `models/`): `.venv/bin/python export_motion.py --ckpt {a.ckpt}"
         + (f" --quant {a.quant}" if a.quant else "") + (" --resume-copy" if a.resume_copy else "") + "`",
     ] + [f"- {x}" for x in a.lineage]
     lines += metric_lines(ck["log"])
