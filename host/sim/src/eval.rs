@@ -371,14 +371,21 @@ where
         .context("starting worker threads")?;
     let counter = std::sync::atomic::AtomicUsize::new(done.len());
     let total = jobs.len() + done.len();
+    // a bar redrawn in place on a terminal; in a log file a line at every tenth of the run
+    let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let tick = || {
         let n = counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        if cfg.progress {
+        if !cfg.progress {
+            return;
+        }
+        if terminal {
             let bar = "#".repeat(30 * n / total.max(1));
             eprint!("\r[{bar:<30}] {n}/{total} episodes");
             if n == total {
                 eprintln!();
             }
+        } else if n == total || (n * 10 / total.max(1)) != ((n - 1) * 10 / total.max(1)) {
+            eprintln!("{n}/{total} episodes");
         }
     };
     // set when the log cannot be written: the episodes not started yet are not played
