@@ -27,6 +27,12 @@ def model_of(ck, weights="ema"):
     return m.eval()
 
 
+def save_resume(ck, m, path):
+    """fp16 EMA weights with the run's log and settings (no optimiser state): `train_motion.py --resume`."""
+    keep = {k: ck[k] for k in ("iter", "log", "args", "config", "prediction", "steps", "steps_offset", "signal_scale")}
+    torch.save({"model": {k: v.half() for k, v in m.state_dict().items()}, **keep}, path)
+
+
 def metric_lines(log):
     vals = [r for r in log if "epe_moving_px" in r]
     if not vals:
@@ -56,6 +62,8 @@ def main():
                     help="weights of the main file (fp16w: half the size of fp32, f32 compute in tract)")
     ap.add_argument("--quant", default=None, choices=["int8w", "fp16w"], help="also export a <variant>-quant form")
     ap.add_argument("--resume-copy", action="store_true", help="also write fp16 EMA weights (<name>.resume.pt)")
+    ap.add_argument("--resume-only", action="store_true",
+                    help="write only <name>.resume.pt (e.g. a run that went on past the exported weights)")
     ap.add_argument("--lineage", action="append", default=[])
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args()
@@ -63,6 +71,10 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     ck = torch.load(a.ckpt, map_location="cpu")
     m = model_of(ck)
+    if a.resume_only:
+        save_resume(ck, m, out / f"{a.name}.resume.pt")
+        print("wrote", out / f"{a.name}.resume.pt", f"(iteration {ck['iter']})")
+        return
     s = C.PROFILE_64
     steps, offset, scale = ck["steps"], ck["steps_offset"], float(ck["signal_scale"])
     rng = np.random.default_rng(0)
@@ -98,8 +110,7 @@ def main():
         files.append(q.name)
     fp32.unlink(missing_ok=True)
     if a.resume_copy:
-        keep = {k: ck[k] for k in ("iter", "log", "args", "config", "prediction", "steps", "steps_offset", "signal_scale")}
-        torch.save({"model": {k: v.half() for k, v in m.state_dict().items()}, **keep}, out / f"{a.name}.resume.pt")
+        save_resume(ck, m, out / f"{a.name}.resume.pt")
         files.append(f"{a.name}.resume.pt")
     f = flops(m, args)
     ta = ck["args"]

@@ -198,6 +198,7 @@ def main():
     config = {"widths": [int(x) for x in a.widths.split(",")], "unshuffle": a.unshuffle, "depth": a.depth,
               "attention": not a.no_attention}
     start, log, ck = 0, [], None
+    warm_from = 0  # the warm-up restarts where a run resumes without optimiser state (a resume file)
     if a.resume:
         ck = torch.load(a.resume, map_location="cpu")
         config = {k: v for k, v in ck["config"].items() if k != "arch"} if "config" in ck else config
@@ -209,9 +210,11 @@ def main():
     if ck is not None:
         model.load_state_dict(T.float_weights(ck))
         ema.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
+        start, log = ck.get("iter", 0), ck.get("log", [])
         if "opt" in ck:
             opt.load_state_dict(ck["opt"])
-        start, log = ck.get("iter", 0), ck.get("log", [])
+        else:
+            warm_from = start
         for key in ("steps", "steps_offset", "signal_scale"):
             if key in ck and ck[key] != getattr(a, key):
                 raise SystemExit(f"--resume {a.resume}: trained with {key} {ck[key]}, asked for {getattr(a, key)}")
@@ -258,7 +261,7 @@ def main():
     it = start
     for it in range(start, a.iters):
         cool_at = int(a.iters * (1 - a.cooldown))
-        lr = a.lr * min(1.0, (it + 1) / a.warmup)
+        lr = a.lr * min(1.0, (it - warm_from + 1) / a.warmup)
         if it >= cool_at:
             lr *= 0.5 * (1 + math.cos(math.pi * (it - cool_at) / max(1, a.iters - cool_at)))
         T.set_lr(opt, lr)
