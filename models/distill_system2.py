@@ -115,6 +115,19 @@ def epe(pred, tgt, side):
     return float(d.mean()), float(d[moving].mean()) if moving.any() else float("nan")
 
 
+def gripper_means(pred, tgt, grip, px):
+    """(forecast, true) mean motion of the gripper's pixels in pixels, per pair whose gripper is
+    seen and truly moves more than 0.5 px."""
+    for b in range(pred.shape[0]):
+        m = grip[b]
+        if m.sum() == 0:
+            continue
+        mt = (tgt[b][:, m] * px).mean(1)
+        if mt.norm() <= 0.5:
+            continue
+        yield (pred[b][:, m] * px).mean(1), mt
+
+
 def gripper_motion(pred, tgt, grip, side):
     """What LTM-H acts on: (EPE over the gripper's pixels, mean cosine between the forecast and
     the true mean gripper motion over pairs where the gripper moves > 0.5 px, fraction of those
@@ -123,14 +136,7 @@ def gripper_motion(pred, tgt, grip, side):
     d = ((pred - tgt) * px).pow(2).sum(1).sqrt()
     e = float(d[grip].mean()) if grip.any() else float("nan")
     cos, still = [], []
-    for b in range(pred.shape[0]):
-        m = grip[b]
-        if m.sum() == 0:
-            continue
-        mt = (tgt[b][:, m] * px).mean(1)
-        if mt.norm() <= 0.5:
-            continue
-        mp = (pred[b][:, m] * px).mean(1)
+    for mp, mt in gripper_means(pred, tgt, grip, px):
         cos.append(float(torch.dot(mp, mt) / (mp.norm() * mt.norm() + 1e-9)))
         still.append(float(mp.norm() < 0.25))
     nan = float("nan")

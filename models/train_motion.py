@@ -34,7 +34,7 @@ import torch
 import ltm_contract as C
 import ltm_nets as N
 import ltm_train as T
-from distill_system2 import a_of, ddim_step, leading, x0_eps
+from distill_system2 import a_of, ddim_step, gripper_means, leading
 
 
 class ShardPool:
@@ -136,14 +136,7 @@ def motion_metrics(pred, tgt, grip, side):
     d = ((pred - tgt) * px).pow(2).sum(1).sqrt()
     mov = (tgt * px).pow(2).sum(1).sqrt() > 0.5
     angles, ratios, still = [], [], []
-    for b in range(pred.shape[0]):
-        m = grip[b]
-        if m.sum() == 0:
-            continue
-        mt = (tgt[b][:, m] * px).mean(1)
-        if mt.norm() <= 0.5:
-            continue
-        mp = (pred[b][:, m] * px).mean(1)
+    for mp, mt in gripper_means(pred, tgt, grip, px):
         c = float(torch.dot(mp, mt) / (mp.norm() * mt.norm() + 1e-9))
         angles.append(math.degrees(math.acos(max(-1.0, min(1.0, c)))))
         ratios.append(float(mp.norm() / mt.norm()))
