@@ -71,9 +71,7 @@ fn system2_forecast_64(c: &mut Criterion) {
         let (n_in, n_out) = System2Buffers::lens(shape);
         let (mut a, mut bb) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
         let cfg = DdimConfig { steps, steps_offset: offset, ..Default::default() };
-        let Ok(mut s2) = System2::new(unet, cfg, System2Buffers { unet_in: &mut a, unet_out: &mut bb }) else {
-            panic!("system2 init")
-        };
+        let Ok(mut s2) = System2::new(unet, cfg, System2Buffers::new(&mut a, &mut bb)) else { panic!("system2 init") };
         let mut flow = vec![f16::ZERO; n_out];
         // one forecast = one flow field of H·W pixels
         g.throughput(Throughput::Elements(shape.pixels() as u64));

@@ -23,7 +23,11 @@ use crate::error::{Error, Slot, Stage, check_len};
 use crate::flow::DenseFlow;
 use crate::model::Denoiser;
 use crate::motion;
+use crate::storage::Storage;
 use crate::system2::System2;
+
+/// Elements of a sentence embedding (`[TEXT_TOKENS, TEXT_EMBED_DIM]`).
+const TEXT_LEN: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
 
 /// What the robot senses at one control step. Frames are interleaved `H×W×3` RGB bytes at
 /// the controller's shape; `depth` and `seg` (`H×W`, optional) feed mappings that lift pixels
@@ -60,12 +64,36 @@ impl Observation<'_> {
     }
 }
 
+/// What a [`Forecaster::forecast`] call wrote into `out`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Freshness {
+    /// A forecast made from this frame.
+    Fresh,
+    /// System 2 is late (it runs elsewhere): the last valid forecast again. System 1 keeps
+    /// the plan it made of it.
+    Kept,
+}
+
 /// System 2 as the controller sees it: anything that writes an encoded forecast ŷ(i, i+k).
+///
+/// ```
+/// use ltm_core::config::{flow_len, frame_len, ImageShape};
+/// use ltm_core::control::{Forecaster, Freshness, ZeroForecast};
+/// use ltm_core::f16;
+///
+/// let shape = ImageShape { height: 8, width: 8 };
+/// let mut s2 = ZeroForecast(shape); // the "only System 1" ablation
+/// let (frame, text) = (vec![0u8; frame_len(shape)], [f16::ZERO; 384]);
+/// let mut out = vec![f16::ZERO; flow_len(shape)];
+/// assert_eq!(s2.forecast(&frame, None, &text, 7, &mut out), Ok(Freshness::Fresh));
+/// assert!(out.iter().all(|v| v.to_f32() == 0.5)); // zero motion, encoded
+/// ```
 pub trait Forecaster {
     /// The image shape of frames and fields.
     fn shape(&self) -> ImageShape;
     /// Forecasts from `frame` (x_i) given the encoded previous motion (`None`: zero motion),
-    /// the sentence embedding and a noise seed, into `out` (`[2, H, W]`, encoded).
+    /// the sentence embedding and a noise seed, into `out` (`[2, H, W]`, encoded), and says
+    /// whether that forecast is new or the last one kept.
     fn forecast(
         &mut self,
         frame: &[u8],
@@ -73,7 +101,12 @@ pub trait Forecaster {
         text: &[f16],
         seed: u64,
         out: &mut [f16],
-    ) -> Result<(), Error>;
+    ) -> Result<Freshness, Error>;
+    /// A new forecast is waiting to be picked up (a forecaster that runs elsewhere): the
+    /// controller then forecasts early, as when System 1 asks for it. Default: never.
+    fn fresh_pending(&self) -> bool {
+        false
+    }
 }
 
 impl<D: Denoiser> Forecaster for System2<'_, D> {
@@ -87,8 +120,8 @@ impl<D: Denoiser> Forecaster for System2<'_, D> {
         text: &[f16],
         seed: u64,
         out: &mut [f16],
-    ) -> Result<(), Error> {
-        System2::forecast(self, frame, prev, text, seed, out)
+    ) -> Result<Freshness, Error> {
+        System2::forecast(self, frame, prev, text, seed, out).map(|()| Freshness::Fresh)
     }
 }
 
@@ -101,11 +134,18 @@ impl Forecaster for ZeroForecast {
     fn shape(&self) -> ImageShape {
         self.0
     }
-    fn forecast(&mut self, frame: &[u8], _: Option<&[f16]>, _: &[f16], _: u64, out: &mut [f16]) -> Result<(), Error> {
+    fn forecast(
+        &mut self,
+        frame: &[u8],
+        _: Option<&[f16]>,
+        _: &[f16],
+        _: u64,
+        out: &mut [f16],
+    ) -> Result<Freshness, Error> {
         check_len(Slot::Frame, config::frame_len(self.0), frame.len())?;
         check_len(Slot::Forecast, config::flow_len(self.0), out.len())?;
         motion::fill_zero_motion(out);
-        Ok(())
+        Ok(Freshness::Fresh)
     }
 }
 
@@ -128,6 +168,37 @@ pub struct Act {
 }
 
 /// System 1: maps the current forecast to an action at every control step.
+///
+/// ```
+/// use ltm_core::control::{Act, ActionMapper, Observation};
+/// use ltm_core::{Error, f16};
+///
+/// /// Moves the hand by the forecast's mean motion (a toy; LTM-H lifts it to 3D).
+/// #[derive(Default)]
+/// struct MeanMotion(Option<[f32; 2]>);
+///
+/// impl ActionMapper for MeanMotion {
+///     fn plan(&mut self, forecast: &[f16], _start: &Observation<'_>) -> Result<(), Error> {
+///         let (u, v) = forecast.split_at(forecast.len() / 2);
+///         let mean = |c: &[f16]| c.iter().map(|x| x.to_f32() - 0.5).sum::<f32>() / c.len() as f32;
+///         self.0 = Some([mean(u), mean(v)]);
+///         Ok(())
+///     }
+///     fn act(&mut self, _: &[f16], _: &[u8], _: &Observation<'_>, _j: usize) -> Result<Act, Error> {
+///         let [dx, dy] = self.0.ok_or(Error::NotReady)?; // act before plan is an error, not a panic
+///         Ok(Act { action: [dx, dy, 0.0, -1.0], replan: None })
+///     }
+/// }
+///
+/// let frame = [0u8; 12];
+/// let obs = Observation { rgb: &frame, depth: None, seg: None, ee: [0.0; 3] };
+/// let mut m = MeanMotion::default();
+/// assert_eq!(m.act(&[], &frame, &obs, 0), Err(Error::NotReady));
+/// m.plan(&[f16::from_f32(0.75); 8], &obs).unwrap();
+/// assert_eq!(m.act(&[], &frame, &obs, 0).unwrap().action, [0.25, 0.25, 0.0, -1.0]);
+/// ```
+///
+/// [`Controller`] shows one in the loop.
 pub trait ActionMapper {
     /// Called once per new forecast, with the observation it was made from (x_i). A mapping
     /// that lifts the forecast to 3D does its work here.
@@ -202,21 +273,39 @@ pub struct ControllerConfig {
     pub safety: Safety,
 }
 
-/// Caller-provided storage for one controller.
+/// Storage for one controller: borrowed (firmware statics) or owned (host `Vec`s).
 #[derive(Debug)]
 pub struct ControllerBuffers<'a> {
     /// `[2, H, W]`: the current forecast ŷ(i, i+k), encoded.
-    pub forecast: &'a mut [f16],
+    pub forecast: Storage<'a, f16>,
     /// `[2, H, W]`: the previous motion of the next forecast, encoded.
-    pub prev: &'a mut [f16],
+    pub prev: Storage<'a, f16>,
     /// `H×W×3`: the frame x_i of the current forecast.
-    pub start_rgb: &'a mut [u8],
+    pub start_rgb: Storage<'a, u8>,
 }
 
-impl ControllerBuffers<'_> {
+impl<'a> ControllerBuffers<'a> {
     /// Elements needed for `shape`: `(forecast, prev, start_rgb)`.
     pub const fn lens(shape: ImageShape) -> (usize, usize, usize) {
         (config::flow_len(shape), config::flow_len(shape), config::frame_len(shape))
+    }
+
+    /// The buffers from slices or `Vec`s of [`ControllerBuffers::lens`] elements.
+    pub fn new(
+        forecast: impl Into<Storage<'a, f16>>,
+        prev: impl Into<Storage<'a, f16>>,
+        start_rgb: impl Into<Storage<'a, u8>>,
+    ) -> Self {
+        ControllerBuffers { forecast: forecast.into(), prev: prev.into(), start_rgb: start_rgb.into() }
+    }
+}
+
+#[cfg(feature = "alloc")]
+impl ControllerBuffers<'static> {
+    /// Zeroed heap buffers for `shape`, freed with the controller.
+    pub fn owned(shape: ImageShape) -> Self {
+        let (nf, np, ns) = Self::lens(shape);
+        ControllerBuffers::new(Storage::filled(f16::ZERO, nf), Storage::filled(f16::ZERO, np), Storage::filled(0, ns))
     }
 }
 
@@ -252,8 +341,8 @@ impl core::fmt::Display for Fault {
 pub struct Decision {
     /// The action to send (always finite, clamped).
     pub action: [f32; ACTION_DIM],
-    /// System 2 ran at this step (successfully).
-    pub forecast: bool,
+    /// System 2 ran at this step (successfully) and handed over a new or a kept forecast.
+    pub forecast: Option<Freshness>,
     /// Steps since the forecast in use (`j`).
     pub j: usize,
     /// System 1 asked for an early forecast at the next step.
@@ -263,6 +352,47 @@ pub struct Decision {
 }
 
 /// The hierarchical controller: one System 2, one System 1, one episode at a time.
+///
+/// ```
+/// use ltm_core::config::{ImageShape, frame_len};
+/// use ltm_core::control::*;
+/// use ltm_core::{Error, f16};
+///
+/// /// System 1 that always pushes +x and asks for a new forecast once it has acted twice.
+/// struct PushX;
+///
+/// impl ActionMapper for PushX {
+///     fn plan(&mut self, _forecast: &[f16], _start: &Observation<'_>) -> Result<(), Error> {
+///         Ok(())
+///     }
+///     fn act(&mut self, _: &[f16], _: &[u8], _: &Observation<'_>, j: usize) -> Result<Act, Error> {
+///         Ok(Act { action: [3.0, 0.0, 0.0, -1.0], replan: (j == 2).then_some(Replan::Converged) })
+///     }
+/// }
+///
+/// let s = ImageShape { height: 8, width: 8 };
+/// let safety = Safety { workspace: [[-0.3, 0.3], [0.2, 0.7], [0.0, 0.4]], action_scale: 0.01 };
+/// let cfg = ControllerConfig {
+///     replan_every: 10,
+///     prev_motion: PrevMotion::Zero,
+///     early_replan: true,
+///     min_replan_gap: 2,
+///     seed: 0,
+///     safety,
+/// };
+/// let text = [f16::ZERO; 384];
+/// let mut ctl = Controller::new(cfg, ZeroForecast(s), PushX, None, &text, ControllerBuffers::owned(s)).unwrap();
+/// let frame = vec![0u8; frame_len(s)];
+/// let obs = Observation { rgb: &frame, depth: None, seg: None, ee: [0.0, 0.4, 0.2] };
+/// let steps: Vec<Decision> = (0..5).map(|_| ctl.step(&obs, None)).collect();
+/// // System 2 at step 0, then early at step 3 (System 1 asked at j = 2); actions clamped
+/// let forecast_at: Vec<usize> = (0..5).filter(|&i| steps[i].forecast.is_some()).collect();
+/// assert_eq!(forecast_at, [0, 3]);
+/// assert_eq!(steps[1].action, [1.0, 0.0, 0.0, -1.0]);
+/// // bad data never fails the step: it holds, and says why
+/// let bad = Observation { rgb: &frame[1..], ..obs };
+/// assert!(matches!(ctl.step(&bad, None).fault, Some(Fault::Observation(Error::Length { .. }))));
+/// ```
 #[derive(Debug)]
 pub struct Controller<'a, F: Forecaster, M: ActionMapper> {
     shape: ImageShape,
@@ -270,7 +400,8 @@ pub struct Controller<'a, F: Forecaster, M: ActionMapper> {
     system2: F,
     system1: M,
     flow: Option<DenseFlow<'a>>,
-    text: &'a [f16],
+    /// The instruction's sentence embedding (a copy: the caller's may go away).
+    text: [f16; TEXT_LEN],
     bufs: ControllerBuffers<'a>,
     /// Forecasts made this episode (also the next forecast's seed offset).
     forecasts: u64,
@@ -285,13 +416,13 @@ pub struct Controller<'a, F: Forecaster, M: ActionMapper> {
 impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
     /// Checks the configuration and every buffer against System 2's shape. `flow` is needed
     /// for [`PrevMotion::Estimated`] and must match the shape; `text` is the instruction's
-    /// sentence embedding (`[1, 384]`).
+    /// sentence embedding (`[1, 384]`, copied).
     pub fn new(
         cfg: ControllerConfig,
         system2: F,
         system1: M,
         flow: Option<DenseFlow<'a>>,
-        text: &'a [f16],
+        text: &[f16],
         bufs: ControllerBuffers<'a>,
     ) -> Result<Self, Error> {
         let shape = system2.shape();
@@ -302,9 +433,9 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
         cfg.safety.validate()?;
         let (nf, np, ns) = ControllerBuffers::lens(shape);
         check_len(Slot::Forecast, nf, bufs.forecast.len())?;
-        check_len(Slot::PrevFlow, np, bufs.prev.len())?;
+        check_len(Slot::PrevMotion, np, bufs.prev.len())?;
         check_len(Slot::StartFrame, ns, bufs.start_rgb.len())?;
-        check_len(Slot::Text, TEXT_TOKENS * TEXT_EMBED_DIM, text.len())?;
+        let text = text_array(text)?;
         match (&flow, cfg.prev_motion) {
             (None, PrevMotion::Estimated) => {
                 return Err(Error::Config("controller: PrevMotion::Estimated needs a dense-flow estimator"));
@@ -331,10 +462,9 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
     }
 
     /// Starts a new episode with `seed` (the next forecast is the episode's first: zero
-    /// previous motion) and the instruction embedding `text`.
-    pub fn reset(&mut self, seed: u64, text: &'a [f16]) -> Result<(), Error> {
-        check_len(Slot::Text, TEXT_TOKENS * TEXT_EMBED_DIM, text.len())?;
-        self.text = text;
+    /// previous motion) and the instruction embedding `text` (copied).
+    pub fn reset(&mut self, seed: u64, text: &[f16]) -> Result<(), Error> {
+        self.text = text_array(text)?;
         self.cfg.seed = seed;
         self.system1.reset();
         self.forecasts = 0;
@@ -362,12 +492,12 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
 
     /// The current forecast ŷ(i, i+k) (encoded; meaningless before the first).
     pub fn forecast(&self) -> &[f16] {
-        self.bufs.forecast
+        &self.bufs.forecast
     }
 
     /// The previous motion the current forecast was conditioned on (encoded).
     pub fn prev_motion(&self) -> &[f16] {
-        self.bufs.prev
+        &self.bufs.prev
     }
 
     /// System 2, e.g. to read a backend's last error message.
@@ -417,7 +547,7 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
                 self.retry = true;
                 Decision {
                     action: self.hold(),
-                    forecast: false,
+                    forecast: None,
                     j: self.since.unwrap_or(0),
                     replan: None,
                     fault: Some(fault),
@@ -428,52 +558,64 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
 
     fn try_step(&mut self, obs: &Observation<'_>, provided_prev: Option<&[f16]>) -> Result<Decision, Fault> {
         obs.validate(self.shape).map_err(Fault::Observation)?;
-        let mut forecast = false;
+        let mut forecast = None;
         if self.forecast_due() {
-            self.run_system2(obs, provided_prev)?;
-            forecast = true;
+            forecast = Some(self.run_system2(obs, provided_prev)?);
         } else if let Some(j) = self.since.as_mut() {
             *j += 1;
         }
         let j = self.since.unwrap_or(0);
-        let act = self.system1.act(self.bufs.forecast, self.bufs.start_rgb, obs, j).map_err(Fault::Mapper)?;
+        let act = self.system1.act(&self.bufs.forecast, &self.bufs.start_rgb, obs, j).map_err(Fault::Mapper)?;
         let action = self.cfg.safety.clamp(obs.ee, act.action).ok_or(Fault::NonFiniteAction)?;
         self.last_grip = action[3];
-        // a request waits for the minimum gap; a forecast clears it
-        self.replan_now |= self.cfg.early_replan && act.replan.is_some();
+        // a request (System 1's, or a forecast waiting to be picked up) waits for the
+        // minimum gap; a forecast clears it
+        self.replan_now |= self.cfg.early_replan && (act.replan.is_some() || self.system2.fresh_pending());
         Ok(Decision { action, forecast, j, replan: act.replan, fault: None })
     }
 
-    fn run_system2(&mut self, obs: &Observation<'_>, provided_prev: Option<&[f16]>) -> Result<(), Fault> {
+    fn run_system2(&mut self, obs: &Observation<'_>, provided_prev: Option<&[f16]>) -> Result<Freshness, Fault> {
         let first = self.forecasts == 0;
         let have_prev = match self.cfg.prev_motion {
             _ if first => false,
             PrevMotion::Zero => false,
             PrevMotion::Provided => {
-                let p = provided_prev
-                    .ok_or(Fault::PrevMotion(Error::Config("PrevMotion::Provided but none was handed in")))?;
-                check_len(Slot::PrevFlow, self.bufs.prev.len(), p.len()).map_err(Fault::PrevMotion)?;
+                let p = provided_prev.ok_or(Fault::PrevMotion(Error::Missing(Slot::PrevMotion)))?;
+                check_len(Slot::PrevMotion, self.bufs.prev.len(), p.len()).map_err(Fault::PrevMotion)?;
                 self.bufs.prev.copy_from_slice(p);
                 true
             }
             PrevMotion::Estimated => {
-                let f = self.flow.as_mut().ok_or(Fault::PrevMotion(Error::Config("no flow estimator")))?;
-                f.previous_motion(obs.rgb, self.bufs.start_rgb, self.bufs.prev).map_err(Fault::PrevMotion)?;
+                // `new` refuses Estimated without an estimator
+                let f = self.flow.as_mut().ok_or(Fault::PrevMotion(Error::Missing(Slot::FlowScratch)))?;
+                f.previous_motion(obs.rgb, &self.bufs.start_rgb, &mut self.bufs.prev).map_err(Fault::PrevMotion)?;
                 true
             }
         };
         if !have_prev {
-            motion::fill_zero_motion(self.bufs.prev);
+            motion::fill_zero_motion(&mut self.bufs.prev);
         }
         let prev = if have_prev { Some(&*self.bufs.prev) } else { None };
         let seed = self.cfg.seed.wrapping_add(self.forecasts);
-        self.system2.forecast(obs.rgb, prev, self.text, seed, self.bufs.forecast).map_err(Fault::Forecast)?;
+        let fresh =
+            self.system2.forecast(obs.rgb, prev, &self.text, seed, &mut self.bufs.forecast).map_err(Fault::Forecast)?;
         self.bufs.start_rgb.copy_from_slice(obs.rgb);
         self.forecasts += 1;
         self.since = Some(0);
         self.replan_now = false;
-        self.system1.plan(self.bufs.forecast, obs).map_err(Fault::Mapper)
+        if fresh == Freshness::Fresh {
+            self.system1.plan(&self.bufs.forecast, obs).map_err(Fault::Mapper)?;
+        }
+        Ok(fresh)
     }
+}
+
+/// The sentence embedding as the controller keeps it.
+fn text_array(text: &[f16]) -> Result<[f16; TEXT_LEN], Error> {
+    check_len(Slot::Text, TEXT_LEN, text.len())?;
+    let mut t = [f16::ZERO; TEXT_LEN];
+    t.copy_from_slice(text);
+    Ok(t)
 }
 
 impl<A: crate::model::ActionHead> ActionMapper for crate::system1::LearnedSystem1<'_, A> {
@@ -509,13 +651,13 @@ mod tests {
             _: &[f16],
             seed: u64,
             out: &mut [f16],
-        ) -> Result<(), Error> {
+        ) -> Result<Freshness, Error> {
             self.calls.push((seed, prev.map(|p| p[0].to_f32())));
             if self.fail {
                 return Err(Error::Model(crate::ModelError::Backend));
             }
             out.iter_mut().for_each(|v| *v = f16::from_f32(0.6));
-            Ok(())
+            Ok(Freshness::Fresh)
         }
     }
 
@@ -564,7 +706,7 @@ mod tests {
     }
 
     fn controller<'a>(s: &'a mut Store, c: ControllerConfig, s1: MockSys1) -> Controller<'a, MockSys2, MockSys1> {
-        let bufs = ControllerBuffers { forecast: &mut s.forecast, prev: &mut s.prev, start_rgb: &mut s.start };
+        let bufs = ControllerBuffers::new(&mut s.forecast, &mut s.prev, &mut s.start);
         Controller::new(c, MockSys2 { calls: vec![], fail: false }, s1, None, &s.text, bufs).unwrap()
     }
 
@@ -580,7 +722,7 @@ mod tests {
                 let d = c.step(&obs(&rgb), None);
                 assert!(d.fault.is_none());
                 assert_eq!(d.j, step % k);
-                if d.forecast {
+                if d.forecast.is_some() {
                     at.push(step);
                 }
             }
@@ -598,14 +740,14 @@ mod tests {
         let mut c =
             controller(&mut s, cfg(10, PrevMotion::Zero), MockSys1 { replan_at: Some(0), action: [0.0; 4], plans: 0 });
         let rgb = [7u8; 192];
-        let at: Vec<usize> = (0..9).filter(|_| c.step(&obs(&rgb), None).forecast).collect();
+        let at: Vec<usize> = (0..9).filter(|_| c.step(&obs(&rgb), None).forecast.is_some()).collect();
         // asks at j = 0 every time; min gap 2 → a forecast every second step
         assert_eq!(at.len(), 5);
         let mut s = Store::new();
         let mut c2 = cfg(10, PrevMotion::Zero);
         c2.early_replan = false;
         let mut c = controller(&mut s, c2, MockSys1 { replan_at: Some(0), action: [0.0; 4], plans: 0 });
-        assert_eq!((0..9).filter(|_| c.step(&obs(&rgb), None).forecast).count(), 1);
+        assert_eq!((0..9).filter(|_| c.step(&obs(&rgb), None).forecast.is_some()).count(), 1);
     }
 
     #[test]
@@ -622,7 +764,7 @@ mod tests {
         // Provided but missing → a named fault and the hold action
         let _ = c.step(&obs(&rgb), None);
         let d = c.step(&obs(&rgb), None);
-        assert!(matches!(d.fault, Some(Fault::PrevMotion(Error::Config(_)))), "{d:?}");
+        assert_eq!(d.fault, Some(Fault::PrevMotion(Error::Missing(Slot::PrevMotion))), "{d:?}");
         assert_eq!(d.action, c.hold());
     }
 
@@ -651,7 +793,7 @@ mod tests {
         assert_eq!(d.fault, Some(Fault::Forecast(Error::Model(crate::ModelError::Backend))));
         c.system2.fail = false;
         let d = c.step(&obs(&rgb), None);
-        assert!(d.forecast && d.fault.is_none());
+        assert!(d.forecast == Some(Freshness::Fresh) && d.fault.is_none());
         // NaN action
         c.system1.action = [f32::NAN, 0.0, 0.0, 0.0];
         assert_eq!(c.step(&obs(&rgb), None).fault, Some(Fault::NonFiniteAction));
@@ -672,7 +814,7 @@ mod tests {
     #[test]
     fn bad_configurations_are_named() {
         let mut s = Store::new();
-        let bufs = ControllerBuffers { forecast: &mut s.forecast, prev: &mut s.prev, start_rgb: &mut s.start };
+        let bufs = ControllerBuffers::new(&mut s.forecast, &mut s.prev, &mut s.start);
         let s1 = MockSys1 { replan_at: None, action: [0.0; 4], plans: 0 };
         let r = Controller::new(
             cfg(10, PrevMotion::Estimated),
@@ -684,7 +826,7 @@ mod tests {
         );
         assert!(matches!(r, Err(Error::Config(_))));
         let mut s = Store::new();
-        let bufs = ControllerBuffers { forecast: &mut s.forecast[..5], prev: &mut s.prev, start_rgb: &mut s.start };
+        let bufs = ControllerBuffers::new(&mut s.forecast[..5], &mut s.prev, &mut s.start);
         let s1 = MockSys1 { replan_at: None, action: [0.0; 4], plans: 0 };
         let r = Controller::new(
             cfg(10, PrevMotion::Zero),

@@ -17,7 +17,7 @@ pub enum Slot {
     /// A pixel-motion field, `[2, H, W]`.
     Flow,
     /// The previous motion y(i, i−k) handed to System 2.
-    PrevFlow,
+    PrevMotion,
     /// The buffer System 2 writes its forecast into.
     Forecast,
     /// The frame x_i a forecast was made from (System 1).
@@ -92,6 +92,16 @@ pub enum Error {
     NonFinite(Stage),
     /// A model runner failed.
     Model(ModelError),
+    /// An input this step needs was not handed in (e.g. depth for LTM-H, the previous
+    /// motion with `PrevMotion::Provided`).
+    Missing(Slot),
+    /// Asked too early: nothing to work from yet (System 1 before its first plan, a remote
+    /// System 2 before its first answer).
+    NotReady,
+    /// What there is to work from is too old to use (a remote System 2's last forecast).
+    Expired,
+    /// A 3D motion fit was refused.
+    Fit(crate::rigid::FitError),
 }
 
 impl From<ModelError> for Error {
@@ -108,7 +118,7 @@ impl fmt::Display for Slot {
             Slot::VitInput => "ViT-T input buffer",
             Slot::Frame => "camera frame",
             Slot::Flow => "pixel-motion field",
-            Slot::PrevFlow => "previous pixel motion",
+            Slot::PrevMotion => "previous pixel motion",
             Slot::Forecast => "forecast output buffer",
             Slot::StartFrame => "start frame x_i",
             Slot::CurrentFrame => "current frame x_(i+j)",
@@ -155,6 +165,10 @@ impl fmt::Display for Error {
             Error::StepIndex { index, steps } => write!(f, "DDIM step {index} asked of a {steps}-step sampler"),
             Error::NonFinite(stage) => write!(f, "NaN or Inf in {stage}"),
             Error::Model(e) => write!(f, "{e}"),
+            Error::Missing(slot) => write!(f, "{slot} was not provided"),
+            Error::NotReady => f.write_str("not ready: nothing to work from yet"),
+            Error::Expired => f.write_str("expired: the last result is too old to use"),
+            Error::Fit(e) => write!(f, "{e}"),
         }
     }
 }

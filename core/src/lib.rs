@@ -38,6 +38,7 @@ pub mod motion;
 pub mod rigid;
 pub mod rng;
 pub mod scalar;
+pub mod storage;
 pub mod system1;
 pub mod system2;
 #[cfg(feature = "tract")]

@@ -387,7 +387,7 @@ impl ActionMapper for LtmH {
         let shape = self.cfg.camera.shape();
         check_len(Slot::Forecast, config::flow_len(shape), forecast.len())?;
         let (Some(depth), Some(seg)) = (start.depth, start.seg) else {
-            return Err(Error::Config("LTM-H needs depth and segmentation"));
+            return Err(Error::Missing(if start.depth.is_none() { Slot::Depth } else { Slot::Segmentation }));
         };
         start.validate(shape)?;
         if !all_finite(forecast) {
@@ -436,7 +436,7 @@ impl ActionMapper for LtmH {
 
     fn act(&mut self, _forecast: &[f16], _start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
         let Some(plan) = self.plan else {
-            return Err(Error::Config("LTM-H: act before plan"));
+            return Err(Error::NotReady);
         };
         if !current.ee.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(Stage::Observation));
@@ -766,11 +766,14 @@ mod tests {
         let s = top_scene();
         let f = [f16::from_f32(0.5); 2 * N];
         let mut m = LtmH::new(config(top_camera())).unwrap();
-        let want = Err(Error::Config("LTM-H needs depth and segmentation"));
-        assert_eq!(m.plan(&f, &Observation { depth: None, ..s.obs(Vec3::ZERO) }), want);
-        assert_eq!(m.plan(&f, &Observation { seg: None, ..s.obs(Vec3::ZERO) }), want);
+        let no_depth = Observation { depth: None, ..s.obs(Vec3::ZERO) };
+        assert_eq!(m.plan(&f, &no_depth), Err(Error::Missing(Slot::Depth)));
+        assert_eq!(
+            m.plan(&f, &Observation { seg: None, ..s.obs(Vec3::ZERO) }),
+            Err(Error::Missing(Slot::Segmentation))
+        );
         assert!(matches!(m.plan(&f[1..], &s.obs(Vec3::ZERO)), Err(Error::Length { slot: Slot::Forecast, .. })));
-        assert_eq!(m.act(&f, &s.rgb, &s.obs(Vec3::ZERO), 0), Err(Error::Config("LTM-H: act before plan")));
+        assert_eq!(m.act(&f, &s.rgb, &s.obs(Vec3::ZERO), 0), Err(Error::NotReady));
     }
 
     #[test]

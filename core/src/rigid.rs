@@ -160,17 +160,11 @@ impl fmt::Display for FitError {
 impl core::error::Error for FitError {}
 
 impl From<FitError> for Error {
-    /// The core's [`Error`] has no variant for fits; the cause survives as a message.
     fn from(e: FitError) -> Self {
         match e {
             FitError::NonFinite => Error::NonFinite(Stage::Input),
             FitError::Config(what) => Error::Config(what),
-            FitError::LengthMismatch { .. } => Error::Config("motion fit: points and targets differ in length"),
-            FitError::TooFewPoints { .. } => Error::Config("motion fit: too few correspondences"),
-            FitError::TooManyPoints { .. } => Error::Config("motion fit: more than MAX_POINTS correspondences"),
-            FitError::BehindCamera => Error::Config("motion fit: a point is behind the camera"),
-            FitError::Degenerate => Error::Config("motion fit: degenerate correspondences"),
-            FitError::NoConsensus => Error::Config("motion fit: no consensus"),
+            e => Error::Fit(e),
         }
     }
 }

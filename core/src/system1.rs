@@ -8,18 +8,21 @@ use crate::error::{Error, Slot, Stage, check_len};
 use crate::model::ActionHead;
 use crate::motion;
 use crate::scalar::all_finite;
+use crate::storage::Storage;
 
 /// The learned action mapping, bound to one head and its input arena.
 #[derive(Debug)]
 pub struct LearnedSystem1<'a, A: ActionHead> {
     shape: ImageShape,
     head: A,
-    input: &'a mut [f16],
+    input: Storage<'a, f16>,
 }
 
 impl<'a, A: ActionHead> LearnedSystem1<'a, A> {
-    /// `input` must hold `VIT_IN_CHANNELS · H · W` elements for the head's shape.
-    pub fn new(head: A, input: &'a mut [f16]) -> Result<Self, Error> {
+    /// `input` (a slice or a `Vec`) must hold [`config::vit_input_len`] elements for the
+    /// head's shape.
+    pub fn new(head: A, input: impl Into<Storage<'a, f16>>) -> Result<Self, Error> {
+        let input = input.into();
         let shape = head.shape();
         config::validate_shape(shape)?;
         check_len(Slot::VitInput, config::vit_input_len(shape), input.len())?;
@@ -47,7 +50,7 @@ impl<'a, A: ActionHead> LearnedSystem1<'a, A> {
         motion::frame_to_planes(self.shape, start, s)?;
         motion::frame_to_planes(self.shape, current, c)?;
         let mut a = [0.0f32; ACTION_DIM];
-        self.head.act(self.input, &mut a)?;
+        self.head.act(&self.input, &mut a)?;
         if !a.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(Stage::ActionHead));
         }

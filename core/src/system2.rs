@@ -13,24 +13,75 @@ use crate::model::Denoiser;
 use crate::motion;
 use crate::rng::NoiseRng;
 use crate::scalar::all_finite;
+use crate::storage::Storage;
 
-/// Caller-provided storage for one System-2 instance.
+/// Storage for one System-2 instance: borrowed (firmware statics) or owned (host `Vec`s).
 #[derive(Debug)]
 pub struct System2Buffers<'a> {
     /// `[1, 7, H, W]`: the noisy flow (sampled in place), x_i and previous motion.
-    pub unet_in: &'a mut [f16],
+    pub unet_in: Storage<'a, f16>,
     /// `[1, 2, H, W]`: the denoiser's output.
-    pub unet_out: &'a mut [f16],
+    pub unet_out: Storage<'a, f16>,
 }
 
-impl System2Buffers<'_> {
+impl<'a> System2Buffers<'a> {
     /// Elements needed for `shape`: `(unet_in, unet_out)`.
     pub const fn lens(shape: ImageShape) -> (usize, usize) {
         (config::unet_input_len(shape), config::flow_len(shape))
     }
+
+    /// The buffers from two slices or `Vec`s of [`System2Buffers::lens`] elements.
+    pub fn new(unet_in: impl Into<Storage<'a, f16>>, unet_out: impl Into<Storage<'a, f16>>) -> Self {
+        System2Buffers { unet_in: unet_in.into(), unet_out: unet_out.into() }
+    }
+}
+
+#[cfg(feature = "alloc")]
+impl System2Buffers<'static> {
+    /// Zeroed heap buffers for `shape`, freed with the forecaster.
+    pub fn owned(shape: ImageShape) -> Self {
+        let (ni, no) = Self::lens(shape);
+        System2Buffers::new(Storage::filled(f16::ZERO, ni), Storage::filled(f16::ZERO, no))
+    }
 }
 
 /// A System-2 forecaster bound to one denoiser, one shape and one step count.
+///
+/// ```
+/// use ltm_core::config::{ImageShape, flow_len, frame_len};
+/// use ltm_core::ddim::{DdimConfig, Prediction};
+/// use ltm_core::model::Denoiser;
+/// use ltm_core::system2::{System2, System2Buffers};
+/// use ltm_core::{ModelError, f16};
+///
+/// /// v-prediction of "no motion" at t = 999: x₀ = √ᾱ·x_t − √(1−ᾱ)·v = 0 needs v = x_t·√ᾱ/√(1−ᾱ).
+/// struct NoMotion(ImageShape, f32);
+///
+/// impl Denoiser for NoMotion {
+///     fn shape(&self) -> ImageShape {
+///         self.0
+///     }
+///     fn denoise(&mut self, input: &[f16], _t: u32, _text: &[f16], out: &mut [f16]) -> Result<(), ModelError> {
+///         let r = self.1;
+///         for (o, x) in out.iter_mut().zip(input) {
+///             *o = f16::from_f32(x.to_f32() * r);
+///         }
+///         Ok(())
+///     }
+/// }
+///
+/// let s = ImageShape { height: 8, width: 8 };
+/// // one call at t = 999, as the shipped fast System 2 runs (manifest: steps 1, offset 999)
+/// let cfg = DdimConfig { steps: 1, steps_offset: 999, prediction: Prediction::VPrediction, ..Default::default() };
+/// let a = ltm_core::ddim::Ddim::new(cfg).unwrap().steps()[0].alpha_prod;
+/// let den = NoMotion(s, (a / (1.0 - a)).sqrt());
+/// // owned buffers (a host); firmware hands in two `&'static mut` slices instead
+/// let mut s2 = System2::new(den, cfg, System2Buffers::owned(s)).unwrap();
+/// let (frame, text) = (vec![128u8; frame_len(s)], [f16::ZERO; 384]);
+/// let mut out = vec![f16::ZERO; flow_len(s)];
+/// s2.forecast(&frame, None, &text, 42, &mut out).unwrap();
+/// assert!(out.iter().all(|v| (v.to_f32() - 0.5).abs() < 1e-2)); // zero motion, encoded
+/// ```
 #[derive(Debug)]
 pub struct System2<'a, D: Denoiser> {
     shape: ImageShape,
@@ -93,7 +144,7 @@ impl<'a, D: Denoiser> System2<'a, D> {
         motion::frame_to_planes(self.shape, frame, rgb)?;
         match prev_flow {
             Some(p) => {
-                check_len(Slot::PrevFlow, flow_n, p.len())?;
+                check_len(Slot::PrevMotion, flow_n, p.len())?;
                 if !all_finite(p) {
                     return Err(Error::NonFinite(Stage::Input));
                 }
@@ -109,12 +160,12 @@ impl<'a, D: Denoiser> System2<'a, D> {
         sample.iter_mut().for_each(|v| *v = f16::from_f32(rng.next_normal()));
 
         for (i, st) in self.ddim.steps().iter().enumerate() {
-            self.denoiser.denoise(self.bufs.unet_in, st.timestep, text, self.bufs.unet_out)?;
-            if !all_finite(self.bufs.unet_out) {
+            self.denoiser.denoise(&self.bufs.unet_in, st.timestep, text, &mut self.bufs.unet_out)?;
+            if !all_finite(&self.bufs.unet_out) {
                 return Err(Error::NonFinite(Stage::Denoiser));
             }
             let sample = &mut self.bufs.unet_in[..flow_n];
-            self.ddim.step(i, self.bufs.unet_out, sample)?;
+            self.ddim.step(i, &self.bufs.unet_out, sample)?;
             // f16 storage can overflow (|x0| ≈ 100·|x_t| early on without clipping)
             if !all_finite(sample) {
                 return Err(Error::NonFinite(Stage::Sampler));
@@ -167,7 +218,7 @@ mod tests {
         let den = ConstX0 { shape, ddim: Ddim::new(cfg).unwrap(), x0, seen_prev: f32::NAN };
         let (ni, no) = System2Buffers::lens(shape);
         let (mut a, mut b) = (std::vec![f16::ZERO; ni], std::vec![f16::ZERO; no]);
-        let mut s2 = System2::new(den, cfg, System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let mut s2 = System2::new(den, cfg, System2Buffers::new(&mut a[..], &mut b[..])).unwrap();
         let frame = std::vec![128u8; shape.pixels() * 3];
         let prev = std::vec![f16::from_f32(prev_enc); no];
         let text = std::vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM];

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use half::f16;
 use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
 use ltm_core::ddim::DdimConfig;
@@ -99,21 +99,23 @@ impl Model {
     }
 }
 
-/// System 2 from the model manifest in `dir`, read by the host's reader (format, sha256 of
+/// System 2 from the model manifest in `dir`, read by `ltm-models` (format, sha256 of
 /// the file and the core's contract checked): the 64-px student with its own schedule (steps
 /// and timestep offset), or, when the manifest lists no student, the teacher at `steps`.
 pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::PathBuf, DdimConfig, String)> {
-    let m = ltm_host::manifest::Manifest::read(dir)?;
+    let m = ltm_models::Manifest::read(dir)?;
     let has_student = m.models.iter().any(|e| e.role == "system2" && e.variant == "student" && e.size == SHAPE.width);
-    let (e, steps, steps_offset) = if has_student {
+    // the student with the manifest's own schedule, the teacher at `steps` (no offset)
+    let (e, schedule) = if has_student {
         let e = m.system2("student", SHAPE.width)?;
-        // system2() has checked that the student names a step count
-        let s = e.steps.context("the manifest gives the student no step count")?;
-        let o = e.steps_offset.unwrap_or(0);
-        (e, s, o)
+        let s = e.schedule(None, None)?;
+        (e, s)
     } else {
-        (m.system2("teacher", SHAPE.width)?, steps, 0)
+        let e = m.system2("teacher", SHAPE.width)?;
+        let s = e.schedule(Some(steps), None)?;
+        (e, s)
     };
+    let ltm_models::Schedule { steps, steps_offset } = schedule;
     let cfg = e.ddim(steps, steps_offset)?;
     let at = if steps_offset > 0 { format!(" at offset {steps_offset}") } else { String::new() };
     let desc = format!("{} ({steps} DDIM steps{at}, signal scale {})", e.file, cfg.signal_scale);
@@ -237,7 +239,7 @@ mod tests {
     fn edited_models(tag: &str, edit: impl Fn(&mut serde_json::Value)) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("ltm-fw-manifest-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let src = ltm_host::policy::default_models_dir();
+        let src = ltm_models::default_models_dir();
         let mut m: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(src.join("manifest.json")).unwrap()).unwrap();
         for e in m["models"].as_array_mut().unwrap() {

@@ -3,11 +3,9 @@
 //! supervises the forecast's age and the actuator's tracking, applies the defined safe
 //! response and records execution times. Allocates nothing; never panics.
 
-use core::sync::atomic::Ordering::Relaxed;
-
 use half::f16;
 use ltm_core::control::{
-    Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, Fault, Observation, PrevMotion, Replan, Safety,
+    Controller, ControllerBuffers, ControllerConfig, Fault, Freshness, Observation, PrevMotion, Safety,
 };
 use ltm_core::error::Error;
 use ltm_core::flow::{DenseFlow, FlowConfig};
@@ -16,7 +14,7 @@ use ltm_core::ltm_h::LtmH;
 use crate::bus::{FrameBus, FrameSlot};
 use crate::clock::Timer;
 use crate::fault::{FaultCounters, FaultKind, Response};
-use crate::link::{LinkBuffers, LinkConfig, LinkForecaster, LinkSignals, Outcome};
+use crate::link::{LinkBuffers, LinkConfig, LinkForecaster};
 use crate::memory::SHAPE;
 use crate::monitor::{DeadlineMonitor, Task};
 
@@ -49,43 +47,18 @@ pub struct FirmwareConfig {
     pub cpu_factor: f32,
 }
 
-/// System 1 inside the firmware: LTM-H, told by the link when a forecast is a kept one
-/// (the plan then stays) and when a new one is waiting (it asks for an early forecast).
-#[derive(Debug)]
-pub struct FwMapper<'a> {
-    /// LTM-H.
-    pub inner: LtmH,
-    sig: &'a LinkSignals,
-}
-
-impl ActionMapper for FwMapper<'_> {
-    fn plan(&mut self, forecast: &[f16], start: &Observation<'_>) -> Result<(), Error> {
-        if self.sig.kept_last.load(Relaxed) {
-            return Ok(());
-        }
-        self.inner.plan(forecast, start)
-    }
-    fn act(&mut self, forecast: &[f16], start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
-        let mut a = self.inner.act(forecast, start_rgb, current, j)?;
-        if self.sig.fresh_pending.load(Relaxed) && a.replan.is_none() {
-            a.replan = Some(Replan::Converged);
-        }
-        Ok(a)
-    }
-    fn reset(&mut self) {
-        ActionMapper::reset(&mut self.inner);
-    }
-}
-
 /// The controller as the firmware links it.
-pub type Ctl<'a> = Controller<'a, LinkForecaster<'a>, FwMapper<'a>>;
+///
+/// System 1 is LTM-H. The link tells the controller when a forecast is a kept one (LTM-H's
+/// plan then stays) and when a new one is waiting (the controller forecasts early).
+pub type Ctl<'a> = Controller<'a, LinkForecaster<'a>, LtmH>;
 
 /// Every buffer the control task borrows.
 #[derive(Debug)]
 pub struct FirmwareBuffers<'a> {
     /// Controller storage.
     pub ctl: ControllerBuffers<'a>,
-    /// Sentence embedding.
+    /// Sentence embedding (copied into the controller at init).
     pub text: &'a [f16],
     /// Dense-flow scratch ([`PrevMotion::Estimated`] only).
     pub flow_scratch: Option<&'a mut [f32]>,
@@ -93,8 +66,6 @@ pub struct FirmwareBuffers<'a> {
     pub work: &'a mut FrameSlot,
     /// Link storage.
     pub link: LinkBuffers<'a>,
-    /// Link ↔ System 1 flags.
-    pub signals: &'a LinkSignals,
 }
 
 /// What the control task sends to the actuator.
@@ -143,7 +114,6 @@ enum FrameUse {
 pub struct Firmware<'a> {
     cfg: FirmwareConfig,
     ctl: Ctl<'a>,
-    sig: &'a LinkSignals,
     work: &'a mut FrameSlot,
     have_frame: bool,
     last_seq: u32,
@@ -166,7 +136,7 @@ impl<'a> Firmware<'a> {
         if !(cfg.slow_factor > 0.0 && cfg.slow_factor < 1.0) || cfg.camera_every == 0 || cfg.period_us == 0 {
             return Err(Error::Config("firmware: slow_factor in (0, 1), camera_every and period ≥ 1"));
         }
-        let link = LinkForecaster::new(SHAPE, cfg.link, bufs.signals, bufs.link)?;
+        let link = LinkForecaster::new(SHAPE, cfg.link, bufs.link)?;
         let flow = match bufs.flow_scratch {
             Some(s) => Some(DenseFlow::new(SHAPE, FlowConfig::FAST, s)?),
             None => None,
@@ -179,12 +149,10 @@ impl<'a> Firmware<'a> {
             seed: cfg.seed,
             safety: cfg.safety,
         };
-        let mapper = FwMapper { inner: ltm_h, sig: bufs.signals };
-        let ctl = Controller::new(ccfg, link, mapper, flow, bufs.text, bufs.ctl)?;
+        let ctl = Controller::new(ccfg, link, ltm_h, flow, bufs.text, bufs.ctl)?;
         Ok(Firmware {
             cfg,
             ctl,
-            sig: bufs.signals,
             work: bufs.work,
             have_frame: false,
             last_seq: 0,
@@ -297,21 +265,20 @@ impl<'a> Firmware<'a> {
                     Observation { rgb: &self.work.rgb, depth: Some(&self.work.depth), seg: Some(&self.work.seg), ee };
                 let d = self.ctl.step(&obs, None);
                 action = d.action;
-                if d.forecast && self.ctl.system2().outcome() == Outcome::Fresh {
-                    self.stats.fresh_forecasts += 1;
-                }
-                if d.forecast && self.sig.kept_last.load(Relaxed) {
-                    response = Some(Response::KeepForecast);
+                match d.forecast {
+                    Some(Freshness::Fresh) => self.stats.fresh_forecasts += 1,
+                    Some(Freshness::Kept) => response = Some(Response::KeepForecast),
+                    None => {}
                 }
                 match d.fault {
                     None => {}
-                    Some(Fault::Forecast(_)) => match self.ctl.system2().outcome() {
-                        Outcome::NonFinite => {
+                    Some(Fault::Forecast(e)) => match e {
+                        Error::NonFinite(_) => {
                             self.faults.fault(FaultKind::NanModel);
                             response = Some(Response::Hold);
                         }
-                        Outcome::Expired => response = Some(Response::Stop),
-                        Outcome::NoForecast => {
+                        Error::Expired => response = Some(Response::Stop),
+                        Error::NotReady => {
                             self.stats.waiting += 1;
                             response = Some(Response::Hold);
                         }

@@ -4,16 +4,16 @@
 //! A request carries a sequence number, the frame x_i, the previous motion and the noise
 //! seed; a response carries the sequence number it answers, the forecast and the CRC-32 of
 //! the forecast. [`LinkForecaster`] is the controller's [`Forecaster`]: at a forecast step it
-//! hands the controller the newest valid answer, or, while System 2 is late, the last valid
-//! forecast again ([`LinkSignals::kept_last`]), and posts the next request. A request
-//! unanswered for `timeout_ticks` is given up; a forecast older than `stop_age_ticks` is
-//! no longer handed out.
-
-use core::sync::atomic::{AtomicBool, Ordering::Relaxed};
+//! hands the controller the newest valid answer ([`Freshness::Fresh`]), or, while System 2 is
+//! late, the last valid forecast again ([`Freshness::Kept`]), and posts the next request;
+//! while an answer waits it asks the controller for an early forecast step
+//! ([`Forecaster::fresh_pending`]). A request unanswered for `timeout_ticks` is given up; a
+//! forecast older than `stop_age_ticks` is no longer handed out ([`Error::Expired`]); before
+//! the first answer the link is [`Error::NotReady`].
 
 use half::f16;
 use ltm_core::config::{self, ImageShape};
-use ltm_core::control::Forecaster;
+use ltm_core::control::{Forecaster, Freshness};
 use ltm_core::error::{Error, Slot, Stage, check_len};
 use ltm_core::scalar::all_finite;
 
@@ -28,32 +28,6 @@ pub struct LinkConfig {
     pub max_age_ticks: u64,
     /// A forecast older than this is not used: the supervisor stops.
     pub stop_age_ticks: u64,
-}
-
-/// Flags the forecaster shares with System 1's wrapper within one step.
-#[derive(Debug, Default)]
-pub struct LinkSignals {
-    /// The forecast handed out at this step is the last valid one, not a new one.
-    pub kept_last: AtomicBool,
-    /// A new answer is waiting: System 1 asks for an early forecast step.
-    pub fresh_pending: AtomicBool,
-}
-
-/// What the last [`Forecaster::forecast`] call did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    /// No call yet.
-    Idle,
-    /// A new forecast.
-    Fresh,
-    /// System 2 late: the last valid forecast again.
-    KeptLast,
-    /// No forecast has arrived yet this episode.
-    NoForecast,
-    /// The last forecast is older than the stop age.
-    Expired,
-    /// The answer held NaN/Inf and was rejected.
-    NonFinite,
 }
 
 /// Link counters.
@@ -108,7 +82,6 @@ pub struct LinkBuffers<'a> {
 pub struct LinkForecaster<'a> {
     shape: ImageShape,
     cfg: LinkConfig,
-    sig: &'a LinkSignals,
     bufs: LinkBuffers<'a>,
     now: u64,
     next_seq: u32,
@@ -116,18 +89,17 @@ pub struct LinkForecaster<'a> {
     in_flight: Option<(u32, u64)>,
     rx: Option<(u32, u32)>,
     last_at: Option<u64>,
-    outcome: Outcome,
     /// Counters.
     pub stats: LinkStats,
 }
 
 impl<'a> LinkForecaster<'a> {
     /// A link for `shape`; buffers are checked against it.
-    pub fn new(shape: ImageShape, cfg: LinkConfig, sig: &'a LinkSignals, bufs: LinkBuffers<'a>) -> Result<Self, Error> {
+    pub fn new(shape: ImageShape, cfg: LinkConfig, bufs: LinkBuffers<'a>) -> Result<Self, Error> {
         config::validate_shape(shape)?;
         let (f, n) = (config::frame_len(shape), config::flow_len(shape));
         check_len(Slot::Frame, f, bufs.tx_frame.len())?;
-        check_len(Slot::PrevFlow, n, bufs.tx_prev.len())?;
+        check_len(Slot::PrevMotion, n, bufs.tx_prev.len())?;
         check_len(Slot::Forecast, n, bufs.rx.len())?;
         check_len(Slot::Forecast, n, bufs.last.len())?;
         if cfg.timeout_ticks == 0 || cfg.max_age_ticks == 0 || cfg.stop_age_ticks < cfg.max_age_ticks {
@@ -136,7 +108,6 @@ impl<'a> LinkForecaster<'a> {
         Ok(LinkForecaster {
             shape,
             cfg,
-            sig,
             bufs,
             now: 0,
             next_seq: 1,
@@ -144,7 +115,6 @@ impl<'a> LinkForecaster<'a> {
             in_flight: None,
             rx: None,
             last_at: None,
-            outcome: Outcome::Idle,
             stats: LinkStats::default(),
         })
     }
@@ -155,7 +125,6 @@ impl<'a> LinkForecaster<'a> {
         self.in_flight = None;
         self.rx = None;
         self.last_at = None;
-        self.outcome = Outcome::Idle;
     }
 
     /// The configuration.
@@ -163,8 +132,7 @@ impl<'a> LinkForecaster<'a> {
         &self.cfg
     }
 
-    /// Start of a tick: sets the time, gives up a request past the timeout (`true` then) and
-    /// raises [`LinkSignals::fresh_pending`] when an answer is waiting.
+    /// Start of a tick: sets the time and gives up a request past the timeout (`true` then).
     pub fn service(&mut self, now: u64) -> bool {
         self.now = now;
         let mut timed_out = false;
@@ -176,19 +144,12 @@ impl<'a> LinkForecaster<'a> {
             self.stats.timeouts += 1;
             timed_out = true;
         }
-        let pending = matches!((self.rx, self.in_flight), (Some((r, _)), Some((s, _))) if r == s);
-        self.sig.fresh_pending.store(pending, Relaxed);
         timed_out
     }
 
     /// Ticks since the last valid forecast arrived.
     pub fn forecast_age(&self) -> Option<u64> {
         self.last_at.map(|t| self.now.saturating_sub(t))
-    }
-
-    /// What the last forecast call did.
-    pub fn outcome(&self) -> Outcome {
-        self.outcome
     }
 
     /// Whether a request is in flight.
@@ -267,45 +228,33 @@ impl Forecaster for LinkForecaster<'_> {
         _text: &[f16],
         seed: u64,
         out: &mut [f16],
-    ) -> Result<(), Error> {
+    ) -> Result<Freshness, Error> {
         check_len(Slot::Frame, self.bufs.tx_frame.len(), frame.len())?;
         check_len(Slot::Forecast, self.bufs.last.len(), out.len())?;
         if let Some(p) = prev {
-            check_len(Slot::PrevFlow, self.bufs.tx_prev.len(), p.len())?;
+            check_len(Slot::PrevMotion, self.bufs.tx_prev.len(), p.len())?;
         }
-        self.sig.kept_last.store(false, Relaxed);
-        self.sig.fresh_pending.store(false, Relaxed);
-        let fresh = match self.poll() {
-            Ok(f) => f,
-            Err(e) => {
-                self.outcome = Outcome::NonFinite;
-                return Err(e);
-            }
-        };
+        let fresh = self.poll()?;
         if !fresh && self.in_flight.is_none() {
             self.post(frame, prev, seed);
         }
         match self.last_at {
-            None => {
-                self.outcome = Outcome::NoForecast;
-                Err(Error::Config("link: no forecast yet"))
-            }
-            Some(at) if !fresh && self.now.saturating_sub(at) > self.cfg.stop_age_ticks => {
-                self.outcome = Outcome::Expired;
-                Err(Error::Config("link: last forecast expired"))
-            }
+            None => Err(Error::NotReady),
+            Some(at) if !fresh && self.now.saturating_sub(at) > self.cfg.stop_age_ticks => Err(Error::Expired),
             Some(_) => {
                 out.copy_from_slice(self.bufs.last);
                 if fresh {
-                    self.outcome = Outcome::Fresh;
+                    Ok(Freshness::Fresh)
                 } else {
-                    self.outcome = Outcome::KeptLast;
                     self.stats.late += 1;
-                    self.sig.kept_last.store(true, Relaxed);
+                    Ok(Freshness::Kept)
                 }
-                Ok(())
             }
         }
+    }
+
+    fn fresh_pending(&self) -> bool {
+        matches!((self.rx, self.in_flight), (Some((r, _)), Some((s, _))) if r == s)
     }
 }
 
@@ -324,20 +273,19 @@ mod tests {
         l: [f16; 128],
     }
 
-    fn link<'a>(s: &'a mut Store, sig: &'a LinkSignals) -> LinkForecaster<'a> {
+    fn link(s: &mut Store) -> LinkForecaster<'_> {
         let cfg = LinkConfig { timeout_ticks: 3, max_age_ticks: 5, stop_age_ticks: 8 };
         let bufs = LinkBuffers { tx_frame: &mut s.f, tx_prev: &mut s.p, rx: &mut s.r, last: &mut s.l };
-        LinkForecaster::new(S, cfg, sig, bufs).unwrap()
+        LinkForecaster::new(S, cfg, bufs).unwrap()
     }
 
     #[test]
     fn answers_are_matched_checked_and_kept() {
         let mut s = Store { f: [0; 192], p: [f16::ZERO; 128], r: [f16::ZERO; 128], l: [f16::ZERO; 128] };
-        let sig = LinkSignals::default();
-        let mut l = link(&mut s, &sig);
+        let mut l = link(&mut s);
         let (frame, mut out, text) = ([1u8; 192], [f16::ZERO; 128], [f16::ZERO; 384]);
         l.service(0);
-        assert!(l.forecast(&frame, None, &text, 7, &mut out).is_err(), "nothing yet");
+        assert_eq!(l.forecast(&frame, None, &text, 7, &mut out), Err(Error::NotReady), "nothing yet");
         let r = l.take_request().unwrap();
         assert_eq!((r.seq, r.seed, r.prev.is_none()), (1, 7, true));
         let good = [f16::from_f32(0.5); 128];
@@ -349,13 +297,14 @@ mod tests {
         let seq = l.take_request().unwrap().seq;
         l.respond(seq, &good, crc_f16(&good));
         l.service(2);
-        assert!(sig.fresh_pending.load(Relaxed));
-        l.forecast(&frame, None, &text, 9, &mut out).unwrap();
-        assert_eq!((l.outcome(), out[0].to_f32()), (Outcome::Fresh, 0.5));
+        assert!(l.fresh_pending());
+        assert_eq!(l.forecast(&frame, None, &text, 9, &mut out), Ok(Freshness::Fresh));
+        assert_eq!(out[0].to_f32(), 0.5);
+        assert!(!l.fresh_pending());
         // late: the last forecast again, a request goes out
         l.service(3);
-        l.forecast(&frame, None, &text, 10, &mut out).unwrap();
-        assert!(sig.kept_last.load(Relaxed) && l.busy());
+        assert_eq!(l.forecast(&frame, None, &text, 10, &mut out), Ok(Freshness::Kept));
+        assert!(l.busy());
         // NaN answer → rejected with a named error
         let seq = l.take_request().unwrap().seq;
         let mut bad = good;
@@ -369,8 +318,7 @@ mod tests {
         assert!(l.busy());
         assert!(l.service(9), "timed out");
         l.service(11);
-        assert!(l.forecast(&frame, None, &text, 13, &mut out).is_err());
-        assert_eq!(l.outcome(), Outcome::Expired);
+        assert_eq!(l.forecast(&frame, None, &text, 13, &mut out), Err(Error::Expired));
         // an answer to a given-up request is ignored
         l.service(20);
         l.respond(1, &good, crc_f16(&good));

@@ -6,91 +6,36 @@
 //! runs through tract in-process (`edge`) or on a simulated co-processor (`mcu`), and faults
 //! are injected by seeded schedules.
 //!
-//! The global allocator counts allocations per task tag. After init the `Control` tag (the
-//! firmware's control task) may not allocate at all: such an allocation fails and the
-//! process aborts. `World` (physics, rendering) and `Inference` (tract, the co-processor)
-//! may allocate; their counts are reported.
+//! Rooms: `guard.rs` the per-task allocation guard (after init the control task may not
+//! allocate; `World` (physics, rendering) and `Inference` (tract, the co-processor) may, and
+//! are counted), `coproc.rs` System 2's side of the link, `world.rs` the world on the sensor
+//! bus, `report.rs` the summary and its golden files; this file the command line and the run.
 
 mod coproc;
+mod guard;
+mod report;
 mod world;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::io::Write;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use half::f16;
-use ltm_core::control::{ControllerBuffers, PrevMotion, Safety};
+use ltm_core::control::{ControllerBuffers, PrevMotion};
 use ltm_core::system2::System2Buffers;
 use ltm_firmware_sim::bus::{FrameBus, FrameSlot};
 use ltm_firmware_sim::cell::StaticCell;
 use ltm_firmware_sim::clock::{Timer, VirtualClock};
 use ltm_firmware_sim::fault::{FaultKind, FaultPlan, Injector, ResponseTable};
 use ltm_firmware_sim::firmware::{Firmware, FirmwareBuffers, FirmwareConfig, State};
-use ltm_firmware_sim::link::{LinkBuffers, LinkConfig, LinkSignals};
+use ltm_firmware_sim::link::{LinkBuffers, LinkConfig};
 use ltm_firmware_sim::memory::{self, MemoryMap};
 
 use coproc::{Coproc, Latency, Model};
+use guard::{Tag, counts, tagged};
 use world::{Outcome, Sim, Synthetic, World};
-
-// ---- allocation guard -----------------------------------------------------------------
-
-/// Who is running: the allocator's accounting tag.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Tag {
-    /// The firmware's control task: no allocation after init.
-    Control = 0,
-    /// Physics, rendering, printing: outside the firmware.
-    World = 1,
-    /// System 2 (tract inference task / co-processor): allowed, counted.
-    Inference = 2,
-}
-
-thread_local! {
-    static TAG: Cell<u8> = const { Cell::new(0) };
-}
-
-static LOCKED: AtomicBool = AtomicBool::new(false);
-static ALLOCS: [AtomicU64; 3] = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
-static BYTES: [AtomicU64; 3] = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
-static REFUSED: AtomicU64 = AtomicU64::new(0);
-
-struct GuardAlloc;
-
-unsafe impl GlobalAlloc for GuardAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let tag = TAG.try_with(Cell::get).unwrap_or(Tag::World as u8) as usize;
-        if tag == Tag::Control as usize && LOCKED.load(Ordering::Relaxed) {
-            REFUSED.fetch_add(1, Ordering::Relaxed);
-            return std::ptr::null_mut();
-        }
-        ALLOCS[tag.min(2)].fetch_add(1, Ordering::Relaxed);
-        BYTES[tag.min(2)].fetch_add(layout.size() as u64, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: GuardAlloc = GuardAlloc;
-
-/// Runs `f` under `tag`.
-fn tagged<T>(tag: Tag, f: impl FnOnce() -> T) -> T {
-    let old = TAG.with(|t| t.replace(tag as u8));
-    let r = f();
-    TAG.with(|t| t.set(old));
-    r
-}
-
-fn counts() -> [(u64, u64); 3] {
-    std::array::from_fn(|i| (ALLOCS[i].load(Ordering::SeqCst), BYTES[i].load(Ordering::SeqCst)))
-}
 
 struct HostTimer(Instant);
 
@@ -103,7 +48,7 @@ impl Timer for HostTimer {
 // ---- command line ------------------------------------------------------------------------
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum Profile {
+pub(crate) enum Profile {
     /// Linux-class board: System 2 through tract in-process (a lower-priority task).
     Edge,
     /// Microcontroller: System 1 + loop; System 2 on a co-processor behind a link.
@@ -111,7 +56,7 @@ enum Profile {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum WorldKind {
+pub(crate) enum WorldKind {
     /// The MuJoCo arm (`--task`).
     Sim,
     /// A synthetic top-down reach scene (no MuJoCo; deterministic).
@@ -129,7 +74,7 @@ enum S2Kind {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum PrevFlow {
+enum PrevMotionArg {
     /// The core's dense optical flow, in the control task.
     Core,
     /// Zero motion.
@@ -140,16 +85,16 @@ enum PrevFlow {
 /// deadline table and the fault counters.
 #[derive(Debug, Parser)]
 #[command(name = "ltm-firmware-sim")]
-struct Args {
+pub(crate) struct Args {
     #[arg(long, value_enum, default_value_t = Profile::Edge)]
-    profile: Profile,
+    pub(crate) profile: Profile,
     #[arg(long, value_enum, default_value_t = WorldKind::Sim)]
-    world: WorldKind,
+    pub(crate) world: WorldKind,
     /// Sim task (see `host sim --help`).
     #[arg(long, default_value = "push")]
-    task: String,
+    pub(crate) task: String,
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Camera of the sim world.
     #[arg(long, default_value = "corner_left")]
     camera: String,
@@ -183,8 +128,8 @@ struct Args {
     /// Forecast older than this → stop (ms).
     #[arg(long, default_value_t = 6000)]
     stop_age_ms: u32,
-    #[arg(long, value_enum, default_value_t = PrevFlow::Core)]
-    prev_flow: PrevFlow,
+    #[arg(long, value_enum, default_value_t = PrevMotionArg::Core)]
+    prev_flow: PrevMotionArg,
     /// Faults to inject, `NAME:P,...` (drop-frames, stale-frames, corrupt-frames, nan-model,
     /// coproc-silent, saturation).
     #[arg(long, default_value = "")]
@@ -196,7 +141,7 @@ struct Args {
     #[arg(long, default_value_t = 500)]
     max_ticks: u64,
     /// Folder with manifest.json.
-    #[arg(long, default_value_os_t = ltm_host::policy::default_models_dir())]
+    #[arg(long, default_value_os_t = ltm_models::default_models_dir())]
     models: PathBuf,
     /// Rewrite the golden files of this run (memory map + summary) under firmware-sim/golden/.
     #[arg(long)]
@@ -209,7 +154,6 @@ struct Args {
 // ---- static storage ------------------------------------------------------------------------
 
 static FIRMWARE: StaticCell<State> = StaticCell::new();
-static SIGNALS: StaticCell<LinkSignals> = StaticCell::new();
 
 fn take<T>(v: Option<T>, what: &str) -> Result<T> {
     v.with_context(|| format!("static buffer {what} taken twice"))
@@ -280,19 +224,17 @@ fn run(args: &Args) -> Result<()> {
     let mut coproc = Coproc::new(model, latency, text, s2_out)?;
     let model_name = coproc.model.name();
 
-    let signals: &'static LinkSignals =
-        SIGNALS.init(LinkSignals::default()).map_err(|_| anyhow::anyhow!("signals taken twice"))?;
     let work = take(memory::WORK_FRAME.init(FrameSlot::EMPTY).ok(), "work frame")?;
     let bufs = FirmwareBuffers {
-        ctl: ControllerBuffers {
-            forecast: take(memory::FORECAST.take(), "forecast")?,
-            prev: take(memory::PREV.take(), "prev")?,
-            start_rgb: take(memory::START_RGB.take(), "start_rgb")?,
-        },
+        ctl: ControllerBuffers::new(
+            take(memory::FORECAST.take(), "forecast")?,
+            take(memory::PREV.take(), "prev")?,
+            take(memory::START_RGB.take(), "start_rgb")?,
+        ),
         text,
         flow_scratch: match args.prev_flow {
-            PrevFlow::Core => Some(take(memory::FLOW_SCRATCH_BUF.take(), "flow scratch")?),
-            PrevFlow::Zero => None,
+            PrevMotionArg::Core => Some(take(memory::FLOW_SCRATCH_BUF.take(), "flow scratch")?),
+            PrevMotionArg::Zero => None,
         },
         work,
         link: LinkBuffers {
@@ -301,7 +243,6 @@ fn run(args: &Args) -> Result<()> {
             rx: take(memory::RX_FORECAST.take(), "rx")?,
             last: take(memory::LAST_FORECAST.take(), "last")?,
         },
-        signals,
     };
     let cfg = FirmwareConfig {
         period_us,
@@ -317,10 +258,10 @@ fn run(args: &Args) -> Result<()> {
         sat_ticks: 4,
         sat_min_m: 0.002,
         prev_motion: match args.prev_flow {
-            PrevFlow::Core => PrevMotion::Estimated,
-            PrevFlow::Zero => PrevMotion::Zero,
+            PrevMotionArg::Core => PrevMotion::Estimated,
+            PrevMotionArg::Zero => PrevMotion::Zero,
         },
-        safety: safety(),
+        safety: ltm_sim::arm::safety(),
         seed: args.seed.wrapping_mul(1000),
         cpu_factor: args.cpu_factor,
     };
@@ -338,7 +279,7 @@ fn run(args: &Args) -> Result<()> {
     let mut out = std::io::stdout().lock();
     let header = format!(
         "ltm-firmware-sim: profile {}, world {}, seed {}, System 2 {} ({}), k {}, loop 50 Hz, camera every {} tick(s), faults {}",
-        profile_name(args.profile),
+        report::profile_name(args.profile),
         world.name(),
         args.seed,
         model_name,
@@ -355,7 +296,7 @@ fn run(args: &Args) -> Result<()> {
     out.flush()?;
     let mut timer = HostTimer(Instant::now());
 
-    LOCKED.store(true, Ordering::SeqCst);
+    guard::lock();
     if args.selftest_alloc_after_init {
         // Proves the guard: this allocation must abort the process.
         let v: Vec<u8> = std::hint::black_box(Vec::with_capacity(64));
@@ -409,14 +350,14 @@ fn run(args: &Args) -> Result<()> {
         }
     }
     let after = counts();
-    TAG.with(|t| t.set(Tag::World as u8));
+    guard::set_tag(Tag::World);
     if let Some(e) = world_err {
         return Err(e.context(format!("world at tick {}", clock.tick())));
     }
 
     // ---- report ---------------------------------------------------------------------------
-    let control_after = after[0].0 - init[0].0 + REFUSED.load(Ordering::SeqCst);
-    let summary = summary(args, &header, &clock, world.as_ref(), fw, &coproc, &inj);
+    let control_after = after[0].0 - init[0].0 + guard::refused();
+    let summary = report::summary(args, &header, &clock, world.as_ref(), fw, &coproc, &inj);
     writeln!(out, "{summary}")?;
     writeln!(out, "{}", fw.monitor)?;
     writeln!(
@@ -438,7 +379,7 @@ fn run(args: &Args) -> Result<()> {
     writeln!(out, "  inference      {ia:>8}  ({:.1} MB; {} answers)", ib as f64 / 1e6, coproc.answered)?;
     writeln!(out, "allocations after init: {control_after}")?;
     if args.bless {
-        bless(args, &map, &summary)?;
+        report::bless(args, &map, &summary)?;
     }
     if control_after != 0 {
         bail!("the control task allocated after init");
@@ -446,109 +387,14 @@ fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The deterministic part of the report (no execution times): what the golden file holds.
-fn summary(
-    args: &Args,
-    header: &str,
-    clock: &VirtualClock,
-    world: &dyn World,
-    fw: &State,
-    coproc: &Coproc,
-    inj: &Injector,
-) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let ee = world.ee();
-    let st = &fw.stats;
-    let l = &fw.link().stats;
-    let _ = writeln!(s, "== summary ==");
-    let _ = writeln!(s, "{header}");
-    let _ = writeln!(
-        s,
-        "episode: {} after {} ticks ({:.2} s virtual); final ee [{:.3}, {:.3}, {:.3}] m",
-        world.outcome(),
-        clock.tick(),
-        clock.now_us() as f64 / 1e6,
-        ee[0],
-        ee[1],
-        ee[2]
-    );
-    let _ = writeln!(
-        s,
-        "loop: ticks {}, acted {}, held {} (waiting for first forecast {}), new forecasts {}, other controller faults {}",
-        st.ticks, st.acted, st.held, st.waiting, st.fresh_forecasts, st.other_faults
-    );
-    let _ = writeln!(
-        s,
-        "link: requests {}, delivered {}, system-2 late (kept last forecast) {}, timeouts {}, bad crc {}, bad seq {}, non-finite {}",
-        l.requests, l.delivered, l.late, l.timeouts, l.bad_crc, l.bad_seq, l.non_finite
-    );
-    let _ = writeln!(
-        s,
-        "co-processor: answered {}, swallowed while silent {}, forecast errors {}",
-        coproc.answered, coproc.swallowed, coproc.errors
-    );
-    let _ = write!(s, "injected:");
-    for k in FaultKind::ALL {
-        let _ = write!(s, " {}={}", k.name(), inj.injected[k as usize]);
-    }
-    let _ = writeln!(s);
-    let _ = writeln!(s, "{}", fw.faults);
-    let _ = write!(s, "== end summary ==");
-    let _ = args;
-    s
-}
-
-/// `firmware-sim/golden/<profile>-<world>-seed<S>.{memory,summary}.txt`.
-fn golden_stem(args: &Args) -> PathBuf {
-    let world = match args.world {
-        WorldKind::Sim => format!("sim-{}", args.task),
-        WorldKind::Synthetic => "synthetic".into(),
-    };
-    let profile = profile_name(args.profile);
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/golden")).join(format!("{profile}-{world}-seed{}", args.seed))
-}
-
-fn bless(args: &Args, map: &MemoryMap, summary: &str) -> Result<()> {
-    let stem = golden_stem(args);
-    let dir = stem.parent().context("golden dir")?;
-    std::fs::create_dir_all(dir)?;
-    let mem = stem.with_extension("memory.txt");
-    let sum = stem.with_extension("summary.txt");
-    std::fs::write(&mem, format!("{map}\n"))?;
-    std::fs::write(&sum, format!("{summary}\n"))?;
-    println!("blessed {} and {}", mem.display(), sum.display());
-    Ok(())
-}
-
-fn profile_name(p: Profile) -> &'static str {
-    match p {
-        Profile::Edge => "edge",
-        Profile::Mcu => "mcu",
-    }
-}
-
 fn s2_buffers(profile: Profile) -> Result<System2Buffers<'static>> {
     Ok(match profile {
         // the inference task's buffers are part of the image
-        Profile::Edge => System2Buffers {
-            unet_in: take(memory::UNET_IN_BUF.take(), "unet_in")?,
-            unet_out: take(memory::UNET_OUT_BUF.take(), "unet_out")?,
-        },
-        // the co-processor's memory is not the MCU's
-        Profile::Mcu => {
-            let (ni, no) = System2Buffers::lens(memory::SHAPE);
-            System2Buffers {
-                unet_in: Box::leak(vec![f16::ZERO; ni].into_boxed_slice()),
-                unet_out: Box::leak(vec![f16::ZERO; no].into_boxed_slice()),
-            }
-        }
+        Profile::Edge => System2Buffers::new(
+            take(memory::UNET_IN_BUF.take(), "unet_in")?,
+            take(memory::UNET_OUT_BUF.take(), "unet_out")?,
+        ),
+        // the co-processor's memory is not the MCU's: heap, freed with it
+        Profile::Mcu => System2Buffers::owned(memory::SHAPE),
     })
-}
-
-/// The simulated arm's workspace and action scale.
-fn safety() -> Safety {
-    let w = ltm_sim::arm::WORKSPACE;
-    let f = |i: usize| [w[i][0] as f32, w[i][1] as f32];
-    Safety { workspace: [f(0), f(1), f(2)], action_scale: ltm_sim::arm::ACTION_SCALE as f32 }
 }

@@ -2,7 +2,7 @@
 //! Everything here may allocate and do I/O; nothing here is linked into firmware.
 
 pub mod cli;
-pub mod manifest;
+pub use ltm_models::manifest;
 pub mod policy;
 pub use ltm_sim::npy;
 pub mod viz;

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use ltm_host::cli::eval_forecast::{self, Args, evaluate};
-use ltm_host::policy::default_models_dir;
+use ltm_host::policy::{ModelArgs, default_models_dir};
 use ltm_sim::Task;
 use ltm_sim::dataset::{RecordConfig, record};
 
@@ -31,10 +31,7 @@ fn dataset(tag: &str) -> PathBuf {
 fn args(data: &Path, model: &str) -> Args {
     Args {
         data: data.to_owned(),
-        model: model.into(),
-        steps: None,
-        steps_offset: None,
-        models: default_models_dir(),
+        model: ModelArgs { model: model.into(), steps: None, steps_offset: None, models: default_models_dir() },
         seed: 0,
         threads: Some(1),
         json: None,

@@ -1,17 +1,21 @@
 //! The LangToMo policies in the simulator: same seed ⇒ identical episode, and models that do
 //! not match the manifest are refused.
 
-use ltm_host::policy::{Factory, Kind, LtmArgs, PrevFlow, default_models_dir};
+use ltm_host::policy::{
+    Factory, LtmArgs, ModelArgs, PrevMotionSource as PrevFlow, Variant as Kind, default_models_dir,
+};
 use ltm_sim::{Env, Policy, Renderer, Task};
 
 fn args(steps: usize, prev_flow: PrevFlow) -> LtmArgs {
     LtmArgs {
-        model: "teacher".into(),
-        steps: Some(steps),
-        steps_offset: None,
+        model: ModelArgs {
+            model: "teacher".into(),
+            steps: Some(steps),
+            steps_offset: None,
+            models: default_models_dir(),
+        },
         prev_flow,
         k: 5,
-        models: default_models_dir(),
         model_threads: 1,
     }
 }
@@ -52,13 +56,13 @@ fn same_seed_gives_the_same_episode() {
 #[test]
 fn a_model_that_is_not_in_the_manifest_is_refused() {
     let mut a = args(2, PrevFlow::Zero);
-    a.model = "no-such-variant".into();
+    a.model.model = "no-such-variant".into();
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("no system2 model \"no-such-variant\""), "{e:#}");
     let e = Factory::new(Kind::LtmH, &args(2, PrevFlow::Zero), 128).unwrap_err();
     assert!(format!("{e:#}").contains("at 128 px"), "{e:#}");
     let mut a = args(2, PrevFlow::Zero);
-    a.models = std::env::temp_dir().join("ltm-no-manifest-here");
+    a.model.models = std::env::temp_dir().join("ltm-no-manifest-here");
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("manifest"), "{e:#}");
 }
@@ -70,7 +74,7 @@ fn a_tampered_model_file_is_refused() {
     std::fs::copy(default_models_dir().join("manifest.json"), dir.join("manifest.json")).unwrap();
     std::fs::write(dir.join("system2_teacher64.onnx"), b"not a model").unwrap();
     let mut a = args(2, PrevFlow::Zero);
-    a.models = dir.clone();
+    a.model.models = dir.clone();
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("does not match the manifest"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
@@ -80,7 +84,7 @@ fn a_tampered_model_file_is_refused() {
 fn a_manifest_that_disagrees_with_the_core_contract_is_refused() {
     let dir = edited_models("contract", |e| e["contract"]["in_channels"] = serde_json::json!(6));
     let mut a = args(2, PrevFlow::Zero);
-    a.models = dir.clone();
+    a.model.models = dir.clone();
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("the core expects"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
@@ -110,24 +114,24 @@ fn the_manifest_steps_offset_is_the_default_and_an_impossible_one_is_refused() {
         e["steps_offset"] = serde_json::json!(750);
     });
     let mut a = args(2, PrevFlow::Zero);
-    a.models = dir.clone();
-    a.model = "student".into();
-    a.steps = None;
+    a.model.models = dir.clone();
+    a.model.model = "student".into();
+    a.model.steps = None;
     let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
     assert_eq!((f.steps(), f.steps_offset()), (1, 750));
     assert!(f.describe().contains("1 DDIM steps, offset 750"), "{}", f.describe());
     // `--steps` alone means the plain leading schedule
-    a.steps = Some(4);
+    a.model.steps = Some(4);
     let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
     assert_eq!((f.steps(), f.steps_offset()), (4, 0));
     // 4 steps shifted by 750 would reach timestep 1500
-    a.steps_offset = Some(750);
+    a.model.steps_offset = Some(750);
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("4 steps, steps offset 750"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
     let dir = edited_models("bad-offset", |e| e["steps_offset"] = serde_json::json!(999));
-    a.models = dir.clone();
-    (a.steps, a.steps_offset) = (None, None);
+    a.model.models = dir.clone();
+    (a.model.steps, a.model.steps_offset) = (None, None);
     let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("steps offset 999"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();

@@ -46,8 +46,7 @@ fn core_control_step_allocates_nothing_after_init() {
         let (n_in, n_out) = System2Buffers::lens(shape);
         let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
         let den = ClosedFormDenoiser { shape, calls: 0, nan_at: None };
-        let mut s2 =
-            System2::new(den, DdimConfig::default(), System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let mut s2 = System2::new(den, DdimConfig::default(), System2Buffers::new(&mut a, &mut b)).unwrap();
         let mut vit_in = vec![f16::ZERO; config::vit_input_len(shape)];
         let mut s1 = LearnedSystem1::new(ConstHead(shape), &mut vit_in).unwrap();
         let frame0 = synthetic_frame(shape.height, shape.width, 0);
@@ -132,7 +131,7 @@ fn controller_loop_allocates_nothing_after_init() {
         let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
         let den = ClosedFormDenoiser { shape, calls: 0, nan_at: None };
         let ddim = DdimConfig { steps: 4, ..Default::default() };
-        let s2 = System2::new(den, ddim, System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let s2 = System2::new(den, ddim, System2Buffers::new(&mut a, &mut b)).unwrap();
         let mut scratch = vec![0.0f32; scratch_len(shape)];
         let flow = DenseFlow::new(shape, FlowConfig::FAST, &mut scratch).unwrap();
         let (nf, np, ns) = ControllerBuffers::lens(shape);
@@ -146,7 +145,7 @@ fn controller_loop_allocates_nothing_after_init() {
             seed: 1,
             safety: Safety { workspace: [[-0.35, 0.35], [0.2, 0.72], [0.0, 0.45]], action_scale: 0.01 },
         };
-        let bufs = ControllerBuffers { forecast: &mut fc, prev: &mut pv, start_rgb: &mut st };
+        let bufs = ControllerBuffers::new(&mut fc, &mut pv, &mut st);
         let mut ctl = Controller::new(cfg, s2, mapper, Some(flow), &text, bufs).unwrap();
         let frames: Vec<Vec<u8>> = (0..4).map(|p| synthetic_frame(shape.height, shape.width, p)).collect();
         let depth = vec![1.0f32; shape.pixels()];
@@ -176,7 +175,7 @@ fn controller_loop_allocates_nothing_after_init() {
                 };
                 let d = ctl.step(&obs, None);
                 assert!(d.fault.is_none(), "step {step}: {:?}", d.fault);
-                forecasts += u64::from(d.forecast);
+                forecasts += u64::from(d.forecast.is_some());
             }
             forecasts
         });

@@ -7,7 +7,7 @@
 use half::f16;
 use ltm_core::ddim::{Ddim, DdimConfig, Prediction};
 use ltm_core::rng::NoiseRng;
-use ltm_host::npy;
+use ltm_models::npy;
 use ltm_tests::{max_abs_diff, repo};
 
 fn golden(name: &str) -> npy::Array<f32> {
@@ -135,7 +135,7 @@ fn system2_forecast_is_the_diffusers_trajectory() {
         let (n_in, n_out) = System2Buffers::lens(shape);
         let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
         let den = ltm_tests::ClosedFormDenoiser { shape, calls: 0, nan_at: None };
-        let mut s2 = System2::new(den, c, System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+        let mut s2 = System2::new(den, c, System2Buffers::new(&mut a, &mut b)).unwrap();
         let mut out = vec![f16::ZERO; n_out];
         let frame = vec![128u8; 3 * shape.pixels()];
         s2.forecast(&frame, None, &vec![f16::ZERO; TEXT_EMBED_DIM], seed, &mut out).unwrap();

@@ -79,11 +79,7 @@ fn random_bad_inputs_never_panic() {
         let (mut a, mut b) = (vec![f16::ZERO; la], vec![f16::ZERO; lb]);
         let den = ClosedFormDenoiser { shape, calls: 0, nan_at: if case % 5 == 0 { Some(1) } else { None } };
         let steps = 1 + (r.next_u64() % 4) as usize;
-        match System2::new(
-            den,
-            DdimConfig { steps, ..Default::default() },
-            System2Buffers { unet_in: &mut a, unet_out: &mut b },
-        ) {
+        match System2::new(den, DdimConfig { steps, ..Default::default() }, System2Buffers::new(&mut a, &mut b)) {
             Err(Error::Length { .. }) => errs += 1,
             Err(e) => panic!("unexpected init error {e}"),
             Ok(mut s2) => {

@@ -13,7 +13,7 @@ use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::system2::{System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 use ltm_core::{ModelError, config};
-use ltm_host::npy;
+use ltm_models::npy;
 use ltm_tests::{max_abs_diff, repo, synthetic_frame, to_f16};
 
 fn trained(name: &str) -> std::path::PathBuf {
@@ -90,12 +90,8 @@ fn wrong_shapes_and_nan_inputs_are_named_errors() {
 
     let (n_in, n_out) = System2Buffers::lens(PROFILE_64);
     let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
-    let mut s2 = System2::new(
-        unet,
-        DdimConfig { steps: 2, ..Default::default() },
-        System2Buffers { unet_in: &mut a, unet_out: &mut b },
-    )
-    .unwrap();
+    let mut s2 =
+        System2::new(unet, DdimConfig { steps: 2, ..Default::default() }, System2Buffers::new(&mut a, &mut b)).unwrap();
     let frame = synthetic_frame(64, 64, 0);
     let mut flow = vec![f16::ZERO; n_out];
     let mut prev = vec![f16::from_f32(0.5); n_out];
@@ -111,7 +107,7 @@ fn wrong_shapes_and_nan_inputs_are_named_errors() {
     assert_eq!(slot_of(s2.forecast(&frame[1..], None, &text, 0, &mut flow)), Some(Slot::Frame));
     assert_eq!(slot_of(s2.forecast(&frame, None, &text[1..], 0, &mut flow)), Some(Slot::Text));
     let good_prev = vec![f16::from_f32(0.5); n_out];
-    assert_eq!(slot_of(s2.forecast(&frame, Some(&good_prev[1..]), &text, 0, &mut flow)), Some(Slot::PrevFlow));
+    assert_eq!(slot_of(s2.forecast(&frame, Some(&good_prev[1..]), &text, 0, &mut flow)), Some(Slot::PrevMotion));
     assert_eq!(slot_of(s2.forecast(&frame, None, &text, 0, &mut flow[1..])), Some(Slot::Forecast));
     s2.forecast(&frame, None, &text, 0, &mut flow).unwrap();
     assert!(flow.iter().all(|v| v.to_f32().is_finite() && (0.0..=1.0).contains(&v.to_f32())));
@@ -122,12 +118,8 @@ fn same_seed_gives_bit_identical_forecast_through_tract() {
     let unet = TractUnet::load(trained("system2_teacher64.onnx"), PROFILE_64).unwrap();
     let (n_in, n_out) = System2Buffers::lens(PROFILE_64);
     let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
-    let mut s2 = System2::new(
-        unet,
-        DdimConfig { steps: 4, ..Default::default() },
-        System2Buffers { unet_in: &mut a, unet_out: &mut b },
-    )
-    .unwrap();
+    let mut s2 =
+        System2::new(unet, DdimConfig { steps: 4, ..Default::default() }, System2Buffers::new(&mut a, &mut b)).unwrap();
     let frame = synthetic_frame(64, 64, 3);
     let text: Vec<f16> = (0..TEXT_EMBED_DIM).map(|i| f16::from_f32((i as f32 * 0.37).sin() * 0.1)).collect();
     let (mut f1, mut f2, mut f3) = (vec![f16::ZERO; n_out], vec![f16::ZERO; n_out], vec![f16::ZERO; n_out]);
@@ -145,8 +137,7 @@ fn nan_from_the_model_is_caught() {
     let den = ltm_tests::ClosedFormDenoiser { shape, calls: 0, nan_at: Some(2) };
     let (n_in, n_out) = System2Buffers::lens(shape);
     let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
-    let mut s2 =
-        System2::new(den, DdimConfig::default(), System2Buffers { unet_in: &mut a, unet_out: &mut b }).unwrap();
+    let mut s2 = System2::new(den, DdimConfig::default(), System2Buffers::new(&mut a, &mut b)).unwrap();
     let mut flow = vec![f16::ZERO; n_out];
     let r = s2.forecast(&synthetic_frame(64, 64, 0), None, &vec![f16::ZERO; TEXT_EMBED_DIM], 0, &mut flow);
     assert_eq!(r, Err(Error::NonFinite(Stage::Denoiser)));

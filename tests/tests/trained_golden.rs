@@ -7,8 +7,8 @@ use half::f16;
 use ltm_core::config::{ACTION_DIM, PROFILE_64};
 use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::tract_rt::{TractUnet, TractVit};
-use ltm_host::manifest::Manifest;
-use ltm_host::npy;
+use ltm_models::Manifest;
+use ltm_models::npy;
 use ltm_tests::{max_abs_diff, repo, to_f16};
 
 fn arr(dir: &std::path::Path, name: &str) -> Vec<f32> {

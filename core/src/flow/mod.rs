@@ -40,6 +40,7 @@ use half::f16;
 use crate::config::{self, ImageShape, MAX_SIDE};
 use crate::error::{Error, Slot, check_len};
 use crate::motion;
+use crate::storage::Storage;
 
 /// Largest patch side a configuration may ask for.
 pub const MAX_PATCH: usize = 16;
@@ -218,7 +219,7 @@ pub struct DenseFlow<'a> {
     offs: [usize; MAX_LEVELS],
     finest: usize,
     coarsest: usize,
-    scratch: &'a mut [f32],
+    scratch: Storage<'a, f32>,
 }
 
 impl fmt::Debug for DenseFlow<'_> {
@@ -234,7 +235,9 @@ impl fmt::Debug for DenseFlow<'_> {
 impl<'a> DenseFlow<'a> {
     /// Checks the shape (sides in `1..=MAX_SIDE`), the configuration and the scratch length
     /// ([`scratch_len`]`(shape)`, else [`Error::Length`] for [`Slot::FlowScratch`]).
-    pub fn new(shape: ImageShape, cfg: FlowConfig, scratch: &'a mut [f32]) -> Result<Self, Error> {
+    /// `scratch` is a slice (firmware) or a `Vec` (host).
+    pub fn new(shape: ImageShape, cfg: FlowConfig, scratch: impl Into<Storage<'a, f32>>) -> Result<Self, Error> {
+        let scratch = scratch.into();
         if shape.height == 0 || shape.width == 0 || shape.height > MAX_SIDE || shape.width > MAX_SIDE {
             return Err(Error::Config("image side must be in 1..=MAX_SIDE"));
         }

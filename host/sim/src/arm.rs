@@ -43,6 +43,12 @@ pub fn ik(p: [f64; 3]) -> [f64; 5] {
     [yaw, shoulder, elbow, wrist, yaw]
 }
 
+/// [`WORKSPACE`] and [`ACTION_SCALE`] as the core's controller clamps every action to them.
+pub fn safety() -> ltm_core::control::Safety {
+    let f = |i: usize| [WORKSPACE[i][0] as f32, WORKSPACE[i][1] as f32];
+    ltm_core::control::Safety { workspace: [f(0), f(1), f(2)], action_scale: ACTION_SCALE as f32 }
+}
+
 /// Clips a point into [`WORKSPACE`].
 pub fn clip_to_workspace(p: [f64; 3]) -> [f64; 3] {
     core::array::from_fn(|i| p[i].clamp(WORKSPACE[i][0], WORKSPACE[i][1]))

@@ -21,7 +21,7 @@ pub mod eval;
 pub mod expert;
 pub mod gtflow;
 pub mod ltm_h;
-pub mod npy;
+pub use ltm_models::npy;
 pub mod relabel;
 pub mod render;
 pub mod scene;

@@ -9,14 +9,14 @@ use ltm_sim::Expert;
 use ltm_sim::eval::{EvalConfig, Report, evaluate};
 
 use super::sim::Selection;
-use crate::policy::{Factory, Kind, LtmArgs};
+use crate::policy::{Factory, LtmArgs, PolicyName, Variant};
 
 /// Arguments of `host eval`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Policy: ltm-s, ltm-h, sys1-only or expert.
-    #[arg(long, default_value = "ltm-s")]
-    pub policy: String,
+    /// Policy.
+    #[arg(long, value_enum, default_value_t = PolicyName::LtmS)]
+    pub policy: PolicyName,
     #[command(flatten)]
     pub ltm: LtmArgs,
     #[command(flatten)]
@@ -45,10 +45,9 @@ pub struct Args {
 
 /// Runs `host eval`.
 pub fn run(a: Args) -> Result<()> {
-    let kind = Kind::from_policy(&a.policy)?;
     let (tasks, cameras, seeds) = a.select.parse()?;
     let mut cfg = EvalConfig {
-        policy: a.policy.clone(),
+        policy: a.policy.name().to_owned(),
         tasks,
         cameras,
         seeds,
@@ -61,7 +60,7 @@ pub fn run(a: Args) -> Result<()> {
     let start = std::time::Instant::now();
     let played = std::sync::atomic::AtomicUsize::new(0);
     let count = || played.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let report = match kind {
+    let report = match a.policy.variant() {
         None => {
             cfg.log = a.log.clone();
             evaluate(&cfg, |t, _, _| {
@@ -69,8 +68,8 @@ pub fn run(a: Args) -> Result<()> {
                 Ok(Expert::new(t))
             })?
         }
-        Some(kind) => {
-            let factory = Factory::new(kind, &a.ltm, a.size)?;
+        Some(variant) => {
+            let factory = Factory::new(variant, &a.ltm, a.size)?;
             println!("{}", factory.describe());
             cfg.policy = label(&a, &factory);
             cfg.log = a.log.clone();
@@ -106,13 +105,13 @@ pub fn run(a: Args) -> Result<()> {
 
 /// The policy with its ablation settings, as the report names it.
 fn label(a: &Args, f: &Factory) -> String {
-    match Kind::from_policy(&a.policy) {
-        Ok(Some(Kind::Sys1Only)) => a.policy.clone(),
+    match a.policy.variant() {
+        Some(Variant::Sys1Only) => a.policy.name().to_owned(),
         _ => {
             // without a U-Net (oracle) the label still names the step count, 0
             let schedule = f.schedule().unwrap_or_else(|| format!("steps={}", f.steps()));
-            format!("{} model={} {schedule} prev-flow={:?} k={}", a.policy, a.ltm.model, a.ltm.prev_flow, a.ltm.k)
-                .to_lowercase()
+            let (model, prev, k) = (&a.ltm.model.model, a.ltm.prev_flow, a.ltm.k);
+            format!("{} model={model} {schedule} prev-flow={prev:?} k={k}", a.policy).to_lowercase()
         }
     }
 }

@@ -31,17 +31,17 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use half::f16;
-use ltm_core::config::TEXT_EMBED_DIM;
 use ltm_core::control::{ActionMapper, Forecaster, Observation};
 use ltm_core::ltm_h::{LtmH, Plan};
 use ltm_core::motion;
+use ltm_models::text::TEXT_LEN;
 use ltm_sim::dataset::{DATASET_FORMAT, DatasetIndex, EpisodeMeta};
 use ltm_sim::ltm_h::{GRIPPER_BODIES, STATIC_BODIES, for_env};
 use ltm_sim::render::{camera_id, camera_of};
 use ltm_sim::{ALL_TASKS, Camera, Env, Task, npy};
 use serde::Serialize;
 
-use crate::policy::{AnyForecaster, Factory, Kind, LtmArgs, PrevFlow, Sys2Kind, default_models_dir};
+use crate::policy::{AnyForecaster, Factory, LtmArgs, ModelArgs, PrevMotionSource, System2Choice, Variant};
 
 /// Format tag of the JSON report.
 pub const REPORT_FORMAT: &str = "ltm-eval-forecast/1";
@@ -59,20 +59,10 @@ pub struct Args {
     /// Dataset root written by `host sim record` (holds `dataset.json`).
     #[arg(long)]
     pub data: PathBuf,
-    /// System-2 model: a `variant` from the manifest, or `oracle` (the recorded motion itself:
-    /// angle 0, a check of the pipeline).
-    #[arg(long, default_value = "student")]
-    pub model: String,
-    /// DDIM steps; default: the step count the manifest gives the model.
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Added to every DDIM timestep; default: the manifest's with the manifest's step count,
-    /// 0 with `--steps`.
-    #[arg(long)]
-    pub steps_offset: Option<u32>,
-    /// Folder with `manifest.json` and the exported models.
-    #[arg(long, default_value_os_t = default_models_dir())]
-    pub models: PathBuf,
+    /// System-2 model and schedule (`oracle`: the recorded motion itself, angle 0, a check
+    /// of the pipeline).
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// Added to every noise seed: forecast n of an episode of seed s uses s·1000 + n + this
     /// (at 0, the closed loop's numbering).
     #[arg(long, default_value_t = 0)]
@@ -348,10 +338,9 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
     let m = &ep.meta;
     let (env, cam) = scene(ep)?;
     let mapper = || -> Result<LtmH> { for_env(&env, &cam) };
-    let zero_text = vec![f16::ZERO; TEXT_EMBED_DIM];
     let text = match &sys2.kind {
-        Sys2Kind::Unet(_) => factory.text(&m.instruction)?,
-        _ => &zero_text[..],
+        System2Choice::Unet(_) => factory.text(&m.instruction)?,
+        _ => [f16::ZERO; TEXT_LEN],
     };
     let states = ep.states();
     let mut oracle_h = mapper()?;
@@ -363,23 +352,17 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
         oracle_h.plan(&oracle, &obs).with_context(|| format!("LTM-H on the recorded motion of frame {t}"))?;
         let po = *oracle_h.last_plan().context("LTM-H made no plan")?;
 
-        if let Sys2Kind::Oracle(_, f) = &mut sys2.kind {
+        if let System2Choice::Oracle(_, f) = &mut sys2.kind {
             f.clone_from(&oracle);
         }
         let prev = (t > 0).then(|| ep.field(&ep.flow_prev, t));
         let noise = seed.wrapping_add(m.seed.wrapping_mul(1000)).wrapping_add(n as u64);
         let mut forecast = vec![f16::ZERO; oracle.len()];
-        let made = sys2.forecast(obs.rgb, prev.as_deref(), text, noise, &mut forecast);
+        let made = sys2.forecast(obs.rgb, prev.as_deref(), &text, noise, &mut forecast);
         let system2_ms = sys2.take_ms();
         let planned: std::result::Result<Plan, String> = match made {
-            Err(e) => {
-                let detail = match &sys2.kind {
-                    Sys2Kind::Unet(s) => s.denoiser().last_error().unwrap_or("").to_owned(),
-                    _ => String::new(),
-                };
-                Err(format!("System 2: {e} {detail}").trim().to_owned())
-            }
-            Ok(()) => {
+            Err(e) => Err(format!("System 2: {e} {}", sys2.last_error()).trim().to_owned()),
+            Ok(_) => {
                 // the same grip state as the oracle's mapper before this state
                 let mut h = mapper()?;
                 for (o, &t0) in oracles.iter().zip(&states) {
@@ -500,16 +483,8 @@ fn read_index(root: &Path) -> Result<DatasetIndex> {
 /// Runs the evaluation (`progress`: a line on stderr at every tenth of the episodes).
 pub fn evaluate(a: &Args, progress: bool) -> Result<Report> {
     let index = read_index(&a.data)?;
-    let ltm = LtmArgs {
-        model: a.model.clone(),
-        steps: a.steps,
-        steps_offset: a.steps_offset,
-        prev_flow: PrevFlow::Gt,
-        k: index.k_steps,
-        models: a.models.clone(),
-        model_threads: 1,
-    };
-    let factory = Factory::new(Kind::LtmH, &ltm, index.size)?;
+    let ltm = LtmArgs { model: a.model.clone(), prev_flow: PrevMotionSource::Gt, k: index.k_steps, model_threads: 1 };
+    let factory = Factory::new(Variant::LtmH, &ltm, index.size)?;
     let system2 = factory.describe();
     if progress {
         eprintln!("eval-forecast: {} episodes of {}; {system2}", index.episodes.len(), a.data.display());
@@ -573,7 +548,7 @@ pub fn evaluate(a: &Args, progress: bool) -> Result<Report> {
     Ok(Report {
         format: REPORT_FORMAT.into(),
         data: a.data.display().to_string(),
-        model: a.model.clone(),
+        model: a.model.model.clone(),
         system2,
         seed: a.seed,
         size: index.size,

@@ -97,9 +97,9 @@ pub fn run(a: Args) -> Result<()> {
         (Some(sentence), _) => {
             let t0 = Instant::now();
             let mut enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
-            let e = enc.embed(sentence)?;
+            let e = ltm_models::text::embed(&mut enc, sentence)?;
             println!("text       {:?} embedded in {:.0} ms", sentence, t0.elapsed().as_secs_f64() * 1e3);
-            e.iter().map(|&v| f16::from_f32(v)).collect()
+            e.to_vec()
         }
         (None, Some(p)) => {
             let arr = npy::read::<f32>(p)?;
@@ -124,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
         signal_scale: a.signal_scale,
         ..Default::default()
     };
-    let mut s2 = System2::new(unet, cfg, System2Buffers { unet_in: &mut unet_in, unet_out: &mut unet_out })?;
+    let mut s2 = System2::new(unet, cfg, System2Buffers::new(&mut unet_in[..], &mut unet_out[..]))?;
 
     let mut flow = vec![f16::ZERO; n_out];
     let t1 = Instant::now();

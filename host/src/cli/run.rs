@@ -15,7 +15,7 @@ use ltm_sim::gtflow::{Motion, pixel_motion};
 use ltm_sim::render::camera_index;
 use ltm_sim::{CAMERAS, Env, Expert, Policy, Renderer, Task, View, play};
 
-use crate::policy::{Factory, Kind, LtmArgs};
+use crate::policy::{Factory, LtmArgs, PolicyName};
 use crate::viz;
 
 /// Arguments of `host run`.
@@ -35,8 +35,8 @@ pub struct Args {
     pub seed: u64,
     /// Policy: ltm-s (System 2 + ViT-T), ltm-h (System 2 + hand-crafted mapping), sys1-only
     /// (ViT-T without System 2) or expert (scripted, privileged state).
-    #[arg(long, default_value = "ltm-s")]
-    pub policy: String,
+    #[arg(long, value_enum, default_value_t = PolicyName::LtmS)]
+    pub policy: PolicyName,
     /// Instruction; default: the task's first phrasing. Any sentence works (it is embedded by
     /// the sentence encoder); the task's success predicate decides the outcome.
     #[arg(long)]
@@ -114,7 +114,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.size != 64 && a.size != 128 {
         bail!("--size must be 64 or 128, got {}", a.size);
     }
-    if a.trace.is_some() && Kind::from_policy(&a.policy)?.is_none() {
+    if a.trace.is_some() && a.policy.variant().is_none() {
         bail!("--trace logs System-2 calls and plans; the scripted expert makes none");
     }
     let env = Env::new(task, a.seed)?;
@@ -123,10 +123,10 @@ pub fn run(a: Args) -> Result<()> {
     let view = View { renderer: &mut renderer, camera, record_every: Some(1) };
     let shape = ImageShape { height: a.size, width: a.size };
     // forecasts (control step, encoded field) and latencies, for LangToMo policies
-    let (rec, forecasts, stats, describe) = match Kind::from_policy(&a.policy)? {
+    let (rec, forecasts, stats, describe) = match a.policy.variant() {
         None => (play(task, a.seed, &mut Expert::new(task), Some(view))?, None, None, "scripted expert".to_owned()),
-        Some(kind) => {
-            let factory = Factory::new(kind, &a.ltm, a.size)?;
+        Some(variant) => {
+            let factory = Factory::new(variant, &a.ltm, a.size)?;
             let mut p = factory.policy(task, camera, a.seed)?;
             if let Some(i) = &a.instruction {
                 p.set_instruction(i);

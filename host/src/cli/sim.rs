@@ -11,7 +11,7 @@ use ltm_sim::eval::parse_seeds;
 use ltm_sim::render::parse_cameras;
 use ltm_sim::{ALL_TASKS, CAMERAS, Task};
 
-use crate::policy::{Factory, Kind, LtmArgs, PrevFlow};
+use crate::policy::{Factory, LtmArgs, ModelArgs, PolicyName, PrevMotionSource};
 
 /// Which episodes a command runs: `--tasks`, `--cameras`, `--seeds` (shared by
 /// `host sim record` and `host eval`).
@@ -76,21 +76,11 @@ pub struct RecordArgs {
     /// `sys1-only`) whose episodes the expert relabels (DAgger): `flow.npy` then holds the
     /// expert's motion from every visited state, `expert_actions.npy` its actions, and every
     /// episode is written, solved or not.
-    #[arg(long, default_value = "expert")]
-    pub policy: String,
-    /// System-2 model of a learned policy: a manifest variant, or `oracle`.
-    #[arg(long, default_value = "student")]
-    pub model: String,
-    /// DDIM steps of a learned policy's System 2; default: the manifest's.
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Added to every DDIM timestep; default: the manifest's with its step count, 0 with
-    /// `--steps`.
-    #[arg(long)]
-    pub steps_offset: Option<u32>,
-    /// Folder with `manifest.json` and the exported models (learned policies).
-    #[arg(long, default_value_os_t = crate::policy::default_models_dir())]
-    pub models: PathBuf,
+    #[arg(long, value_enum, default_value_t = PolicyName::Expert)]
+    pub policy: PolicyName,
+    /// System-2 model and schedule of a learned policy.
+    #[command(flatten)]
+    pub model: ModelArgs,
 }
 
 /// Runs `host sim`.
@@ -128,34 +118,26 @@ fn record(a: RecordArgs) -> Result<()> {
         keep_failures: a.keep_failures,
     };
     let mut err = std::io::stderr();
-    let kind = Kind::from_policy(&a.policy)?;
-    let factory = match kind {
+    let variant = a.policy.variant();
+    let factory = match variant {
         None => None,
-        Some(kind) => {
-            let args = LtmArgs {
-                model: a.model.clone(),
-                steps: a.steps,
-                steps_offset: a.steps_offset,
-                prev_flow: PrevFlow::Core,
-                k: a.k,
-                models: a.models.clone(),
-                model_threads: 1,
-            };
-            let f = Factory::new(kind, &args, a.size)?;
+        Some(variant) => {
+            let args = LtmArgs { model: a.model.clone(), prev_flow: PrevMotionSource::Core, k: a.k, model_threads: 1 };
+            let f = Factory::new(variant, &args, a.size)?;
             println!("{}", f.describe());
             Some(f)
         }
     };
     // the acting policy as meta.json names it, with its System-2 schedule
     let name = match factory.as_ref().and_then(Factory::schedule) {
-        Some(sched) => format!("{} {} {sched}", a.policy, a.model),
-        None => format!("{} {}", a.policy, a.model),
+        Some(sched) => format!("{} {} {sched}", a.policy, a.model.model),
+        None => format!("{} {}", a.policy, a.model.model),
     };
     let mut make = |t: Task, c: &'static str, s: u64| -> Result<Box<dyn Policy + '_>> {
         let f = factory.as_ref().context("no policy factory")?;
         Ok(Box::new(f.policy(t, c, s)?))
     };
-    let actor = match kind {
+    let actor = match variant {
         None => Actor::Expert,
         Some(_) => Actor::Relabelled { name: &name, make: &mut make },
     };

@@ -1,8 +1,8 @@
 //! Minimal `.npy` (format 1.0/2.0, C order, little-endian) reader and writer for the
 //! dtypes this project exchanges with Python: `<f4`, `|u1`, `<i4`, `<i8`.
 //!
-//! It lives in `ltm-sim` (which writes the simulation datasets) and `ltm-host` re-exports it
-//! as `ltm_host::npy`.
+//! Golden model I/O and the simulator's datasets are both written in it; `ltm-sim` re-exports
+//! it as `ltm_sim::npy`.
 
 use std::fs;
 use std::io::Write;

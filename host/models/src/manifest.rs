@@ -86,6 +86,44 @@ impl ModelEntry {
     }
 }
 
+/// How many DDIM calls a System-2 model runs and where its timesteps start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Schedule {
+    /// DDIM steps (denoiser calls) per forecast.
+    pub steps: usize,
+    /// Added to every DDIM timestep (diffusers' `steps_offset`).
+    pub steps_offset: u32,
+}
+
+impl std::fmt::Display for Schedule {
+    /// `steps=2 steps-offset=250` (`steps=4` without an offset).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.steps_offset {
+            0 => write!(f, "steps={}", self.steps),
+            o => write!(f, "steps={} steps-offset={o}", self.steps),
+        }
+    }
+}
+
+impl ModelEntry {
+    /// The schedule to run this System-2 model with: `steps` (default: the manifest's) and
+    /// `steps_offset` (default: the manifest's with the manifest's step count, 0 with an
+    /// explicit `steps`), checked by building the sampler.
+    pub fn schedule(&self, steps: Option<usize>, steps_offset: Option<u32>) -> Result<Schedule> {
+        let s = match (steps, self.steps) {
+            (Some(s), _) | (None, Some(s)) => s,
+            (None, None) => bail!("{}: the manifest gives the System-2 model no step count", self.name),
+        };
+        let o = match (steps_offset, steps) {
+            (Some(o), _) => o,
+            (None, None) => self.steps_offset.unwrap_or(0),
+            (None, Some(_)) => 0,
+        };
+        self.ddim(s, o)?;
+        Ok(Schedule { steps: s, steps_offset: o })
+    }
+}
+
 /// The manifest.
 #[derive(Debug, Clone, Deserialize)]
 pub struct Manifest {

@@ -1,0 +1,190 @@
+//! One episode of a controller policy: a pooled controller, the episode's camera and
+//! LTM-H, the oracle's shadow expert, and what `host run` records.
+
+use anyhow::{Context, Result, bail};
+use half::f16;
+use ltm_core::control::Observation;
+use ltm_sim::gtflow::{Pose, pixel_motion};
+use ltm_sim::relabel::expert_motion;
+use ltm_sim::render::{camera_id, camera_of};
+use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task};
+
+use super::factory::{Ctl, Factory, System1Choice, System2Choice};
+use super::trace::{TraceEvent, TracePlan};
+use super::{PrevMotionSource, Variant};
+
+/// One episode of a controller policy.
+#[derive(Debug)]
+pub struct LtmPolicy<'f> {
+    factory: &'f Factory,
+    ctl: Option<Ctl>,
+    camera: &'static str,
+    seed: u64,
+    started: bool,
+    cam: Option<Camera>,
+    /// Frame and body poses of the last forecast (for `--prev-flow gt`).
+    past: Option<(Frame, Vec<Pose>)>,
+    record: bool,
+    instruction: Option<String>,
+    /// `--model oracle`: the expert run alongside on the real episode (its actions unused; its
+    /// look-ahead runs on a fork of the physics).
+    shadow: Option<ltm_sim::Expert>,
+    /// `(control step, encoded forecast)` of every System-2 call, when recording.
+    pub forecasts: Vec<(usize, Vec<f16>)>,
+    /// One line per System-2 call and per early-replan request, when recording.
+    pub trace: Vec<TraceEvent>,
+    stats: PolicyStats,
+}
+
+impl Drop for LtmPolicy<'_> {
+    fn drop(&mut self) {
+        if let Some(c) = self.ctl.take() {
+            self.factory.give_back(c);
+        }
+    }
+}
+
+impl<'f> LtmPolicy<'f> {
+    pub(super) fn new(factory: &'f Factory, ctl: Ctl, task: Task, camera: &'static str, seed: u64) -> Self {
+        LtmPolicy {
+            factory,
+            ctl: Some(ctl),
+            camera,
+            seed,
+            started: false,
+            cam: None,
+            past: None,
+            record: false,
+            instruction: None,
+            shadow: factory.oracle.then(|| ltm_sim::Expert::new(task)),
+            forecasts: vec![],
+            trace: vec![],
+            stats: PolicyStats::default(),
+        }
+    }
+
+    /// The controller of this episode.
+    pub fn controller(&self) -> Option<&Ctl> {
+        self.ctl.as_ref()
+    }
+}
+
+impl LtmPolicy<'_> {
+    /// Keep a copy of every forecast (for pictures).
+    pub fn record_forecasts(&mut self) {
+        self.record = true;
+    }
+
+    /// Condition System 2 on `sentence` instead of the task's own instruction.
+    pub fn set_instruction(&mut self, sentence: &str) {
+        self.instruction = Some(sentence.to_owned());
+    }
+
+    fn start(&mut self, env: &Env) -> Result<()> {
+        let text = self.factory.text(self.instruction.as_deref().unwrap_or(env.instruction()))?;
+        let shape = self.factory.shape;
+        let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, shape.width, shape.height)?;
+        let ctl = self.ctl.as_mut().context("policy already finished")?;
+        if self.factory.variant == Variant::LtmH {
+            ctl.system1_mut().kind = System1Choice::Hand(Some(ltm_sim::ltm_h::for_env(env, &cam)?));
+        }
+        ctl.reset(self.seed.wrapping_mul(1000), &text)?;
+        ctl.system2_mut().last_ms = None;
+        ctl.system1_mut().last_ms = None;
+        self.cam = Some(cam);
+        self.started = true;
+        Ok(())
+    }
+}
+
+impl Policy for LtmPolicy<'_> {
+    fn needs_frames(&self) -> bool {
+        true
+    }
+
+    fn act(&mut self, env: &Env, frame: Option<&Frame>) -> Result<[f32; 4]> {
+        let frame = frame.context("the LangToMo policies need camera frames")?;
+        if !self.started {
+            self.start(env)?;
+        }
+        let shape = self.factory.shape;
+        if frame.width != shape.width || frame.height != shape.height {
+            bail!("frame is {}x{}, the models take {}x{}", frame.width, frame.height, shape.width, shape.height);
+        }
+        let ee = env.ee();
+        let obs = Observation {
+            rgb: &frame.rgb,
+            depth: Some(&frame.depth),
+            seg: Some(&frame.seg),
+            ee: [ee[0] as f32, ee[1] as f32, ee[2] as f32],
+        };
+        let cam = self.cam.context("no camera")?;
+        let ctl = self.ctl.as_mut().context("policy already finished")?;
+        // the simulator's exact y(i, i−k), only when it is asked for
+        let gt_prev: Option<Vec<f16>> = match (&self.past, self.factory.args.prev_flow) {
+            (Some((pf, pp)), PrevMotionSource::Gt) if ctl.forecast_due() => {
+                Some(encoded_f16(&pixel_motion(&cam, frame, &env.body_poses(), &cam, pf, pp)?))
+            }
+            _ => None,
+        };
+        if let Some(sh) = &mut self.shadow {
+            if ctl.forecast_due() {
+                // the look-ahead starts from the shadow before it sees this state (its first
+                // action is the one it takes below)
+                let flow = encoded_f16(&expert_motion(env, sh, self.factory.args.k, &cam, frame)?);
+                if let System2Choice::Oracle(_, f) = &mut ctl.system2_mut().kind {
+                    *f = flow;
+                }
+            }
+            sh.act(env)?; // advances the expert's phase with the real episode
+        }
+        let step = env.steps();
+        let d = ctl.step(&obs, gt_prev.as_deref());
+        self.stats.system2_ms.extend(ctl.system2_mut().last_ms.take());
+        self.stats.system1_ms.extend(ctl.system1_mut().last_ms.take());
+        if d.forecast.is_some() {
+            if self.factory.args.prev_flow == PrevMotionSource::Gt {
+                self.past = Some((frame.clone(), env.body_poses()));
+            }
+            if self.record {
+                self.forecasts.push((step, ctl.forecast().to_vec()));
+                let plan = ctl.system1().hand().and_then(|h| h.last_plan()).map(TracePlan::of);
+                self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, reason: None, plan });
+            }
+        }
+        if let (true, Some(r)) = (self.record, d.replan) {
+            self.trace.push(TraceEvent {
+                step,
+                event: "replan",
+                ee: obs.ee,
+                j: d.j,
+                reason: Some(format!("{r:?}")),
+                plan: None,
+            });
+        }
+        if let Some(f) = d.fault {
+            let reason = format!("{f} {}", ctl.system2().last_error()).trim().to_owned();
+            if self.record {
+                self.trace.push(TraceEvent {
+                    step,
+                    event: "fault",
+                    ee: obs.ee,
+                    j: d.j,
+                    reason: Some(reason.clone()),
+                    plan: None,
+                });
+            }
+            self.stats.faults.push((step, reason));
+        }
+        Ok(d.action)
+    }
+
+    fn stats(&self) -> Option<PolicyStats> {
+        Some(self.stats.clone())
+    }
+}
+
+/// A simulator motion field in the core's encoding, as the controller stores it.
+fn encoded_f16(m: &ltm_sim::gtflow::Motion) -> Vec<f16> {
+    m.encoded().into_iter().map(f16::from_f32).collect()
+}

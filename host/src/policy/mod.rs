@@ -1,0 +1,134 @@
+//! The LangToMo policies in the simulator: the core's hierarchical controller with System 2
+//! through tract and System 1 as the ViT-T (LTM-S), the hand-crafted mapping (LTM-H) or the
+//! ViT-T without System-2 motion (`sys1-only`).
+//!
+//! Rooms: this file is the policy choice and its flags; [`factory`] loads the models once and
+//! builds controllers (owned buffers, pooled between episodes, freed with the factory);
+//! [`episode`] is one episode's policy on a pooled controller; [`trace`] what `host run
+//! --trace` logs. A new System-1 mapping is one core file plus one arm of
+//! [`factory::System1Choice`].
+
+pub mod episode;
+pub mod factory;
+pub mod trace;
+
+pub use episode::LtmPolicy;
+pub use factory::{AnyForecaster, AnyMapper, Ctl, Factory, System1Choice, System2Choice};
+pub use ltm_models::default_models_dir;
+
+use std::path::PathBuf;
+
+use ltm_core::config;
+use ltm_core::control::PrevMotion;
+
+/// Policies `host run`, `host eval` and `host sim record` know (`--policy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyName {
+    /// The scripted expert (privileged simulator state).
+    Expert,
+    /// System 2 + the ViT-T.
+    LtmS,
+    /// System 2 + the hand-crafted mapping (depth + segmentation).
+    LtmH,
+    /// The ViT-T fed zero motion (no System 2).
+    Sys1Only,
+}
+
+impl PolicyName {
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyName::Expert => "expert",
+            PolicyName::LtmS => "ltm-s",
+            PolicyName::LtmH => "ltm-h",
+            PolicyName::Sys1Only => "sys1-only",
+        }
+    }
+
+    /// The controller policy, or `None` for the scripted expert.
+    pub fn variant(self) -> Option<Variant> {
+        match self {
+            PolicyName::Expert => None,
+            PolicyName::LtmS => Some(Variant::LtmS),
+            PolicyName::LtmH => Some(Variant::LtmH),
+            PolicyName::Sys1Only => Some(Variant::Sys1Only),
+        }
+    }
+}
+
+impl std::fmt::Display for PolicyName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A controller policy: which System 1, and whether System 2 runs at all.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// System 2 + the ViT-T.
+    LtmS,
+    /// System 2 + the hand-crafted mapping.
+    LtmH,
+    /// The ViT-T fed zero motion (no System 2).
+    Sys1Only,
+}
+
+/// Where the previous motion of each forecast after the first comes from (`--prev-flow`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrevMotionSource {
+    /// The core's dense optical flow (what a robot runs).
+    Core,
+    /// The simulator's exact motion (ablation).
+    Gt,
+    /// Zero motion (ablation).
+    Zero,
+}
+
+impl PrevMotionSource {
+    /// The controller's setting.
+    pub fn prev_motion(self) -> PrevMotion {
+        match self {
+            PrevMotionSource::Core => PrevMotion::Estimated,
+            PrevMotionSource::Gt => PrevMotion::Provided,
+            PrevMotionSource::Zero => PrevMotion::Zero,
+        }
+    }
+}
+
+/// Which System-2 model and schedule: the flags `host run`, `host eval`, `host sim record`
+/// and `host eval-forecast` share.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// System-2 model: a `variant` from the manifest (motion, motion-quant, teacher, student,
+    /// student-quant), or `oracle` (the simulator's exact motion of the expert's next k steps:
+    /// System 1's ceiling).
+    #[arg(long, default_value = "student")]
+    pub model: String,
+    /// DDIM steps; default: the step count the manifest gives the model.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Added to every DDIM timestep (diffusers' `steps_offset`); default: the manifest's with
+    /// the manifest's step count, 0 with `--steps`.
+    #[arg(long)]
+    pub steps_offset: Option<u32>,
+    /// Folder with `manifest.json` and the exported models.
+    #[arg(long, default_value_os_t = default_models_dir())]
+    pub models: PathBuf,
+}
+
+/// Controller options shared by `host run` and `host eval`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LtmArgs {
+    /// The System-2 model and schedule.
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Source of the previous motion.
+    #[arg(long, value_enum, default_value_t = PrevMotionSource::Core)]
+    pub prev_flow: PrevMotionSource,
+    /// Control steps between System-2 calls (k).
+    #[arg(long, default_value_t = config::DEFAULT_REPLAN_EVERY)]
+    pub k: usize,
+    /// Threads per tract model.
+    #[arg(long, default_value_t = 1)]
+    pub model_threads: usize,
+}

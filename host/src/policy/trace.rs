@@ -1,0 +1,52 @@
+//! What `host run --trace` logs: one JSON line per System-2 call (with LTM-H's plan of it),
+//! per early-replan request and per fault.
+
+/// What `host run --trace` logs: a System-2 call with the plan LTM-H made of it, System 1's
+/// request for an early forecast, or a fault (the step held).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TraceEvent {
+    /// Control step.
+    pub step: usize,
+    /// `forecast`, `replan` or `fault`.
+    pub event: &'static str,
+    /// End effector at this step (world, m).
+    pub ee: [f32; 3],
+    /// Steps since the forecast in use.
+    pub j: usize,
+    /// Why System 1 asked for a new forecast (`replan`), or why the step held (`fault`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// LTM-H's plan of this forecast (`forecast` events of LTM-H).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<TracePlan>,
+}
+
+/// The parts of an LTM-H [`ltm_core::ltm_h::Plan`] worth reading in a log.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TracePlan {
+    /// Gripper, Object or Hold.
+    pub source: String,
+    /// End-effector subgoal (world, m).
+    pub subgoal: [f32; 3],
+    /// +1 close, −1 open.
+    pub grip: f32,
+    /// Inliers of the gripper's fit, when the gripper was fitted.
+    pub gripper_inliers: Option<usize>,
+    /// Finger gap now and at the end of the forecast (m).
+    pub finger_gap: Option<[f32; 2]>,
+    /// The most-moving object: id, how far it moves (m), distance to the hand (m).
+    pub object: Option<(i32, f32, f32)>,
+}
+
+impl TracePlan {
+    pub(super) fn of(p: &ltm_core::ltm_h::Plan) -> Self {
+        TracePlan {
+            source: format!("{:?}", p.source),
+            subgoal: p.subgoal.to_array(),
+            grip: p.grip,
+            gripper_inliers: p.gripper.map(|g| g.inliers),
+            finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
+            object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
+        }
+    }
+}

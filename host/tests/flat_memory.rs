@@ -1,0 +1,93 @@
+//! A long-lived host does not grow: 10,000 distinct sentences and 1,000 controller lifetimes
+//! leave the heap where it was once the caches are warm. Controllers own their buffers and are
+//! freed with them (no `Box::leak`); the sentence cache is bounded.
+//!
+//! Live heap bytes are counted by this binary's allocator; it holds this one test so no other
+//! test allocates meanwhile.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicI64, Ordering};
+
+use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, default_models_dir};
+use ltm_sim::Task;
+
+struct Counting;
+
+static LIVE: AtomicI64 = AtomicI64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        LIVE.fetch_add(layout.size() as i64, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size() as i64, Ordering::Relaxed);
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        LIVE.fetch_add(new_size as i64 - layout.size() as i64, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn live() -> i64 {
+    LIVE.load(Ordering::SeqCst)
+}
+
+/// Growth allowed between the warm heap and the end (allocator slack, not per-item storage:
+/// one leaked controller alone is ~100 kB, one leaked embedding 768 B × 10,000).
+const SLACK: i64 = 64 * 1024;
+
+#[test]
+fn sentences_and_controller_lifetimes_leave_the_heap_flat() {
+    // LTM-H on the oracle with the core's flow: no network to load per controller, but every
+    // buffer a controller has (forecast, previous motion, start frame, flow scratch)
+    let args = LtmArgs {
+        model: ModelArgs { model: "oracle".into(), steps: None, steps_offset: None, models: default_models_dir() },
+        prev_flow: PrevMotionSource::Core,
+        k: 10,
+        model_threads: 1,
+    };
+    let factory = Factory::new(Variant::LtmH, &args, 64).unwrap();
+
+    // controllers: built and dropped, and pooled through episode policies
+    for _ in 0..10 {
+        drop(factory.build().unwrap());
+        drop(factory.policy(Task::PickRed, "corner_right", 0).unwrap());
+    }
+    let warm = live();
+    for i in 0..1000 {
+        let c = factory.build().unwrap();
+        assert_eq!(c.forecasts(), 0);
+        drop(c);
+        drop(factory.policy(Task::PickRed, "corner_right", i).unwrap());
+    }
+    let after_controllers = live();
+    assert!(
+        after_controllers - warm < SLACK,
+        "1,000 controller lifetimes grew the heap by {} bytes",
+        after_controllers - warm
+    );
+
+    // sentences: the cache fills, then stays at its bound
+    let first = factory.text("sentence 0").unwrap();
+    for i in 1..200 {
+        factory.text(&format!("sentence {i}")).unwrap();
+    }
+    let warm = live();
+    for i in 200..10_000 {
+        let t = factory.text(&format!("sentence {i}")).unwrap();
+        assert!(t.iter().all(|v| v.is_finite()));
+    }
+    let after_sentences = live();
+    assert!(
+        after_sentences - warm < SLACK,
+        "9,800 more distinct sentences grew the heap by {} bytes",
+        after_sentences - warm
+    );
+    // an evicted sentence is encoded again, to the same embedding
+    assert_eq!(factory.text("sentence 0").unwrap(), first);
+}
