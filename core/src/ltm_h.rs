@@ -35,8 +35,8 @@
 //! down as a whole (direction kept) when a component exceeds 1, and asks for a new forecast
 //! when the subgoal is reached ([`Replan::Converged`]) or the hand stopped short of it
 //! ([`Replan::Stalled`]). The measured hand is steered, not an estimate of the arm's position
-//! target: presses and pushes need that target to lead into what the hand touches (steering
-//! the estimated target onto the subgoal instead cut the oracle success rate from 96% to 36%).
+//! target: presses and pushes need that target to lead into what the hand touches (the
+//! measurement is in `results/HISTORY.md`).
 //!
 //! Storage is fixed: at most [`MAX_POINTS`] lifted pixels per part (the grid stride grows
 //! until they fit) and [`MAX_OBJECTS`] object ids (further ids, in raster order, are ignored).

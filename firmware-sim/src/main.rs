@@ -22,7 +22,6 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use half::f16;
 use ltm_core::control::{ControllerBuffers, PrevMotion};
 use ltm_core::system2::System2Buffers;
 use ltm_firmware_sim::bus::{FrameBus, FrameSlot};
@@ -56,7 +55,7 @@ pub(crate) enum Profile {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub(crate) enum WorldKind {
+pub(crate) enum WorldChoice {
     /// The MuJoCo arm (`--task`).
     Sim,
     /// A synthetic top-down reach scene (no MuJoCo; deterministic).
@@ -64,7 +63,7 @@ pub(crate) enum WorldKind {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum S2Kind {
+enum System2Choice {
     /// The trained U-Net from models/trained/manifest.json through tract.
     Model,
     /// The closed-form stand-in denoiser through the core's sampler.
@@ -74,7 +73,7 @@ enum S2Kind {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum PrevMotionArg {
+enum PrevMotionSource {
     /// The core's dense optical flow, in the control task.
     Core,
     /// Zero motion.
@@ -88,8 +87,8 @@ enum PrevMotionArg {
 pub(crate) struct Args {
     #[arg(long, value_enum, default_value_t = Profile::Edge)]
     pub(crate) profile: Profile,
-    #[arg(long, value_enum, default_value_t = WorldKind::Sim)]
-    pub(crate) world: WorldKind,
+    #[arg(long, value_enum, default_value_t = WorldChoice::Sim)]
+    pub(crate) world: WorldChoice,
     /// Sim task (see `host sim --help`).
     #[arg(long, default_value = "push")]
     pub(crate) task: String,
@@ -100,7 +99,7 @@ pub(crate) struct Args {
     camera: String,
     /// System 2; default: `model` in the sim world, `scripted` in the synthetic one.
     #[arg(long, value_enum)]
-    system2: Option<S2Kind>,
+    system2: Option<System2Choice>,
     /// DDIM steps for the teacher / the closed form (a student uses its own count).
     #[arg(long, default_value_t = 4)]
     steps: usize,
@@ -128,8 +127,8 @@ pub(crate) struct Args {
     /// Forecast older than this → stop (ms).
     #[arg(long, default_value_t = 6000)]
     stop_age_ms: u32,
-    #[arg(long, value_enum, default_value_t = PrevMotionArg::Core)]
-    prev_flow: PrevMotionArg,
+    #[arg(long, value_enum, default_value_t = PrevMotionSource::Core)]
+    prev_flow: PrevMotionSource,
     /// Faults to inject, `NAME:P,...` (drop-frames, stale-frames, corrupt-frames, nan-model,
     /// coproc-silent, saturation).
     #[arg(long, default_value = "")]
@@ -182,38 +181,36 @@ fn run(args: &Args) -> Result<()> {
 
     // world
     let mut world: Box<dyn World> = match args.world {
-        WorldKind::Sim => Box::new(Sim::new(&args.task, args.seed, &args.camera)?),
-        WorldKind::Synthetic => Box::new(Synthetic::new(args.seed, args.max_ticks as usize)?),
+        WorldChoice::Sim => Box::new(Sim::new(&args.task, args.seed, &args.camera)?),
+        WorldChoice::Synthetic => Box::new(Synthetic::new(args.seed, args.max_ticks as usize)?),
     };
     let s2kind = args.system2.unwrap_or(match args.world {
-        WorldKind::Sim => S2Kind::Model,
-        WorldKind::Synthetic => S2Kind::Scripted,
+        WorldChoice::Sim => System2Choice::Model,
+        WorldChoice::Synthetic => System2Choice::Scripted,
     });
-    if s2kind == S2Kind::Scripted && args.world != WorldKind::Synthetic {
+    if s2kind == System2Choice::Scripted && args.world != WorldChoice::Synthetic {
         bail!("--system2 scripted only understands the synthetic world");
     }
 
     // static buffers
     let text = take(memory::TEXT_EMB.take(), "text")?;
     let s2 = match s2kind {
-        S2Kind::Model => {
+        System2Choice::Model => {
             let (path, cfg, desc) = coproc::pick_model(&args.models, args.steps)?;
             let sentence = world.instruction().to_owned();
-            let mut enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
-            let e = enc.embed(&sentence)?;
+            let enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
+            let e = ltm_models::text::embed(&enc, &sentence)?;
             if e.len() != text.len() {
-                bail!("sentence embedding has {} values, expected {}", e.len(), text.len());
+                bail!("sentence embedding has {} values, the static buffer {}", e.len(), text.len());
             }
-            for (t, v) in text.iter_mut().zip(e) {
-                *t = f16::from_f32(v);
-            }
+            text.copy_from_slice(&e);
             let bufs = s2_buffers(args.profile)?;
             (coproc::tract_system2(&path, cfg, bufs)?, desc)
         }
-        S2Kind::ClosedForm => {
+        System2Choice::ClosedForm => {
             (coproc::closed_form(args.steps, s2_buffers(args.profile)?)?, format!("{} DDIM steps", args.steps))
         }
-        S2Kind::Scripted => (Model::Scripted, "hand → puck".into()),
+        System2Choice::Scripted => (Model::Scripted, "hand → puck".into()),
     };
     let (model, model_desc) = s2;
     let s2_out = take(memory::S2_OUT.take(), "s2.out")?;
@@ -233,8 +230,8 @@ fn run(args: &Args) -> Result<()> {
         ),
         text,
         flow_scratch: match args.prev_flow {
-            PrevMotionArg::Core => Some(take(memory::FLOW_SCRATCH_BUF.take(), "flow scratch")?),
-            PrevMotionArg::Zero => None,
+            PrevMotionSource::Core => Some(take(memory::FLOW_SCRATCH_BUF.take(), "flow scratch")?),
+            PrevMotionSource::Zero => None,
         },
         work,
         link: LinkBuffers {
@@ -258,8 +255,8 @@ fn run(args: &Args) -> Result<()> {
         sat_ticks: 4,
         sat_min_m: 0.002,
         prev_motion: match args.prev_flow {
-            PrevMotionArg::Core => PrevMotion::Estimated,
-            PrevMotionArg::Zero => PrevMotion::Zero,
+            PrevMotionSource::Core => PrevMotion::Estimated,
+            PrevMotionSource::Zero => PrevMotion::Zero,
         },
         safety: ltm_sim::arm::safety(),
         seed: args.seed.wrapping_mul(1000),

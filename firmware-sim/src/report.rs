@@ -10,7 +10,7 @@ use ltm_firmware_sim::memory::MemoryMap;
 
 use crate::coproc::Coproc;
 use crate::world::World;
-use crate::{Args, Profile, WorldKind};
+use crate::{Args, Profile, WorldChoice};
 
 /// The deterministic part of the report (no execution times): what the golden file holds.
 pub fn summary(
@@ -68,8 +68,8 @@ pub fn summary(
 /// `firmware-sim/golden/<profile>-<world>-seed<S>.{memory,summary}.txt`.
 fn golden_stem(args: &Args) -> PathBuf {
     let world = match args.world {
-        WorldKind::Sim => format!("sim-{}", args.task),
-        WorldKind::Synthetic => "synthetic".into(),
+        WorldChoice::Sim => format!("sim-{}", args.task),
+        WorldChoice::Synthetic => "synthetic".into(),
     };
     let profile = profile_name(args.profile);
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/golden")).join(format!("{profile}-{world}-seed{}", args.seed))

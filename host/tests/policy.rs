@@ -1,12 +1,10 @@
 //! The LangToMo policies in the simulator: same seed ⇒ identical episode, and models that do
 //! not match the manifest are refused.
 
-use ltm_host::policy::{
-    Factory, LtmArgs, ModelArgs, PrevMotionSource as PrevFlow, Variant as Kind, default_models_dir,
-};
+use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, default_models_dir};
 use ltm_sim::{Env, Policy, Renderer, Task};
 
-fn args(steps: usize, prev_flow: PrevFlow) -> LtmArgs {
+fn args(steps: usize, prev_flow: PrevMotionSource) -> LtmArgs {
     LtmArgs {
         model: ModelArgs {
             model: "teacher".into(),
@@ -20,9 +18,9 @@ fn args(steps: usize, prev_flow: PrevFlow) -> LtmArgs {
     }
 }
 
-/// The first `n` actions of an episode under `kind`, and the System-2 call count.
-fn actions(kind: Kind, a: &LtmArgs, task: Task, seed: u64, n: usize) -> (Vec<[f32; 4]>, usize) {
-    let factory = Factory::new(kind, a, 64).unwrap();
+/// The first `n` actions of an episode under `variant`, and the System-2 call count.
+fn actions(variant: Variant, a: &LtmArgs, task: Task, seed: u64, n: usize) -> (Vec<[f32; 4]>, usize) {
+    let factory = Factory::new(variant, a, 64).unwrap();
     let mut env = Env::new(task, seed).unwrap();
     let mut r = Renderer::new(env.model(), 64, 64).unwrap();
     let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
@@ -42,28 +40,28 @@ fn actions(kind: Kind, a: &LtmArgs, task: Task, seed: u64, n: usize) -> (Vec<[f3
 
 #[test]
 fn same_seed_gives_the_same_episode() {
-    for prev in [PrevFlow::Core, PrevFlow::Gt] {
+    for prev in [PrevMotionSource::Core, PrevMotionSource::Gt] {
         let a = args(2, prev);
-        let (one, calls) = actions(Kind::LtmH, &a, Task::PickRed, 4, 16);
+        let (one, calls) = actions(Variant::LtmH, &a, Task::PickRed, 4, 16);
         assert!(calls >= 16 / 5, "System 2 ran {calls} times in 16 steps with k = 5");
-        let (two, _) = actions(Kind::LtmH, &a, Task::PickRed, 4, 16);
+        let (two, _) = actions(Variant::LtmH, &a, Task::PickRed, 4, 16);
         assert_eq!(one, two, "{prev:?}");
-        let (other, _) = actions(Kind::LtmH, &a, Task::PickRed, 5, 16);
+        let (other, _) = actions(Variant::LtmH, &a, Task::PickRed, 5, 16);
         assert_ne!(one, other, "another seed changes the scene and the noise");
     }
 }
 
 #[test]
 fn a_model_that_is_not_in_the_manifest_is_refused() {
-    let mut a = args(2, PrevFlow::Zero);
+    let mut a = args(2, PrevMotionSource::Zero);
     a.model.model = "no-such-variant".into();
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("no system2 model \"no-such-variant\""), "{e:#}");
-    let e = Factory::new(Kind::LtmH, &args(2, PrevFlow::Zero), 128).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &args(2, PrevMotionSource::Zero), 128).unwrap_err();
     assert!(format!("{e:#}").contains("at 128 px"), "{e:#}");
-    let mut a = args(2, PrevFlow::Zero);
+    let mut a = args(2, PrevMotionSource::Zero);
     a.model.models = std::env::temp_dir().join("ltm-no-manifest-here");
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("manifest"), "{e:#}");
 }
 
@@ -73,9 +71,9 @@ fn a_tampered_model_file_is_refused() {
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::copy(default_models_dir().join("manifest.json"), dir.join("manifest.json")).unwrap();
     std::fs::write(dir.join("system2_teacher64.onnx"), b"not a model").unwrap();
-    let mut a = args(2, PrevFlow::Zero);
+    let mut a = args(2, PrevMotionSource::Zero);
     a.model.models = dir.clone();
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("does not match the manifest"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -83,9 +81,9 @@ fn a_tampered_model_file_is_refused() {
 #[test]
 fn a_manifest_that_disagrees_with_the_core_contract_is_refused() {
     let dir = edited_models("contract", |e| e["contract"]["in_channels"] = serde_json::json!(6));
-    let mut a = args(2, PrevFlow::Zero);
+    let mut a = args(2, PrevMotionSource::Zero);
     a.model.models = dir.clone();
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("the core expects"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -113,34 +111,34 @@ fn the_manifest_steps_offset_is_the_default_and_an_impossible_one_is_refused() {
         e["steps"] = serde_json::json!(1);
         e["steps_offset"] = serde_json::json!(750);
     });
-    let mut a = args(2, PrevFlow::Zero);
+    let mut a = args(2, PrevMotionSource::Zero);
     a.model.models = dir.clone();
     a.model.model = "student".into();
     a.model.steps = None;
-    let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    let f = Factory::new(Variant::LtmH, &a, 64).unwrap();
     assert_eq!((f.steps(), f.steps_offset()), (1, 750));
     assert!(f.describe().contains("1 DDIM steps, offset 750"), "{}", f.describe());
     // `--steps` alone means the plain leading schedule
     a.model.steps = Some(4);
-    let f = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    let f = Factory::new(Variant::LtmH, &a, 64).unwrap();
     assert_eq!((f.steps(), f.steps_offset()), (4, 0));
     // 4 steps shifted by 750 would reach timestep 1500
     a.model.steps_offset = Some(750);
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("4 steps, steps offset 750"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
     let dir = edited_models("bad-offset", |e| e["steps_offset"] = serde_json::json!(999));
     a.model.models = dir.clone();
     (a.model.steps, a.model.steps_offset) = (None, None);
-    let e = Factory::new(Kind::LtmH, &a, 64).unwrap_err();
+    let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("steps offset 999"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
-    let a = args(2, PrevFlow::Core);
-    let factory = Factory::new(Kind::LtmH, &a, 64).unwrap();
+    let a = args(2, PrevMotionSource::Core);
+    let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
     let (task, seed) = (Task::PickRed, 4);
     let mut env = Env::new(task, seed).unwrap();
     let mut r = Renderer::new(env.model(), 64, 64).unwrap();

@@ -21,8 +21,8 @@ use crate::config::MAX_SIDE;
 
 /// How much worse (grey levels² per pixel) zero motion may fit than the field and still be
 /// taken. Zero: ties (identical or textureless pixels) go to zero; a positive margin would
-/// also zero smooth texture whose motion changes it by less than a grey level (measured:
-/// 1.0 doubled the error of the sub-pixel translation test and changed nothing in the sim).
+/// also zero smooth texture whose motion changes it by less than a grey level (the
+/// measurement is in `results/HISTORY.md`).
 const MARGIN: f32 = 0.0;
 
 /// Sets `(u, v)` (`w × h`) to zero where zero motion fits `rf` → `tg` as well as the field over

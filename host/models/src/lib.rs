@@ -5,7 +5,8 @@
 //!   contract) and each System-2 model's DDIM schedule resolved from it and the flags;
 //! - [`npy`]: the `.npy` files golden inputs and outputs (and the simulator's datasets) are
 //!   written in;
-//! - [`text`] (feature `text`): a sentence as the core takes it, an f16 embedding;
+//! - [`text`]: a sentence as the core takes it, an f16 embedding (`text::embed`, feature
+//!   `text`), and a bounded cache of them;
 //! - [`default_models_dir`]: `models/trained` of this checkout.
 //!
 //! It sits beside the core the way `embassy-net-driver` sits beside the network stack: small,
@@ -15,7 +16,6 @@ use std::path::{Path, PathBuf};
 
 pub mod manifest;
 pub mod npy;
-#[cfg(feature = "text")]
 pub mod text;
 
 pub use manifest::{Manifest, ModelEntry, Schedule};

@@ -96,8 +96,8 @@ pub fn run(a: Args) -> Result<()> {
     let text: Vec<f16> = match (&a.instruction, &a.text_embedding) {
         (Some(sentence), _) => {
             let t0 = Instant::now();
-            let mut enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
-            let e = ltm_models::text::embed(&mut enc, sentence)?;
+            let enc = ltm_text::TextEncoder::load(ltm_text::default_model_dir())?;
+            let e = ltm_models::text::embed(&enc, sentence)?;
             println!("text       {:?} embedded in {:.0} ms", sentence, t0.elapsed().as_secs_f64() * 1e3);
             e.to_vec()
         }

@@ -6,7 +6,6 @@
 //! worker thread, and sentence embeddings in a bounded cache ([`TEXT_CACHE`] sentences), so
 //! neither grows with the number of episodes or sentences served.
 
-use std::collections::VecDeque;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -25,7 +24,7 @@ use ltm_core::storage::Storage;
 use ltm_core::system1::LearnedSystem1;
 use ltm_core::system2::{System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
-use ltm_models::text::{self, Embedding};
+use ltm_models::text::{self, Embedding, TextCache};
 use ltm_models::{Manifest, ModelEntry, Schedule};
 use ltm_sim::Task;
 
@@ -178,7 +177,7 @@ pub struct Factory {
     /// Steps 0 without a U-Net (oracle, sys1-only).
     schedule: Schedule,
     pool: Mutex<Vec<Ctl>>,
-    texts: Mutex<VecDeque<(String, Embedding)>>,
+    texts: Mutex<TextCache>,
     encoder: Mutex<Option<ltm_text::TextEncoder>>,
 }
 
@@ -216,7 +215,7 @@ impl Factory {
             vit,
             schedule,
             pool: Mutex::new(vec![]),
-            texts: Mutex::new(VecDeque::new()),
+            texts: Mutex::new(TextCache::new(TEXT_CACHE)),
             encoder: Mutex::new(None),
         })
     }
@@ -271,19 +270,13 @@ impl Factory {
     /// sentences are kept; an older one is encoded again.
     pub fn text(&self, sentence: &str) -> Result<Embedding> {
         let mut texts = self.texts.lock().map_err(|_| anyhow::anyhow!("text cache poisoned"))?;
-        if let Some((_, t)) = texts.iter().find(|(s, _)| s == sentence) {
-            return Ok(*t);
-        }
-        let mut enc = self.encoder.lock().map_err(|_| anyhow::anyhow!("text encoder poisoned"))?;
-        if enc.is_none() {
-            *enc = Some(ltm_text::TextEncoder::load(ltm_text::default_model_dir())?);
-        }
-        let t = text::embed(enc.as_mut().context("text encoder")?, sentence)?;
-        if texts.len() >= TEXT_CACHE {
-            texts.pop_front();
-        }
-        texts.push_back((sentence.to_owned(), t));
-        Ok(t)
+        texts.get_or_embed(sentence, |s| {
+            let mut enc = self.encoder.lock().map_err(|_| anyhow::anyhow!("text encoder poisoned"))?;
+            if enc.is_none() {
+                *enc = Some(ltm_text::TextEncoder::load(ltm_text::default_model_dir())?);
+            }
+            text::embed(enc.as_ref().context("text encoder")?, s)
+        })
     }
 
     /// A System 2 of its own, as every controller of this factory runs it (the U-Net loaded,

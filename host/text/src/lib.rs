@@ -1,12 +1,11 @@
 //! The sentence encoder for System 2's text condition: BERT WordPiece tokenisation in Rust and
-//! all-MiniLM-L6-v2 (mean pooling, L2 norm, 384-d) through tract, with a per-instruction cache.
+//! all-MiniLM-L6-v2 (mean pooling, L2 norm, 384-d) through tract, without a cache of its own (callers keep what they need, bounded: `ltm_models::text::TextCache`).
 //!
 //! Matches `models/text_encoder.py` (sentence-transformers) — checked on 53 sentences,
 //! empty, very long, non-ASCII and emoji ones included, by `tests/golden.rs`.
 
 pub mod wordpiece;
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -23,16 +22,15 @@ pub fn default_model_dir() -> PathBuf {
     PathBuf::from(env!("LTM_TEXT_MODEL_DIR"))
 }
 
-/// Tokeniser + network + cache.
+/// Tokeniser + network.
 pub struct TextEncoder {
     tokenizer: WordPiece,
     plan: Arc<TypedRunnableModel>,
-    cache: HashMap<String, Vec<f32>>,
 }
 
 impl std::fmt::Debug for TextEncoder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TextEncoder").field("cached", &self.cache.len()).finish()
+        f.debug_struct("TextEncoder").finish_non_exhaustive()
     }
 }
 
@@ -52,7 +50,7 @@ impl TextEncoder {
             .and_then(|m| m.into_runnable())
             .map_err(|e| anyhow::anyhow!("{e:#}"))
             .with_context(|| format!("loading sentence encoder {}", onnx.display()))?;
-        Ok(TextEncoder { tokenizer, plan, cache: HashMap::new() })
+        Ok(TextEncoder { tokenizer, plan })
     }
 
     /// The tokeniser.
@@ -74,14 +72,9 @@ impl TextEncoder {
         Ok(v)
     }
 
-    /// The unit-norm 384-d embedding of `sentence` (cached per exact string).
-    pub fn embed(&mut self, sentence: &str) -> Result<Vec<f32>> {
-        if let Some(v) = self.cache.get(sentence) {
-            return Ok(v.clone());
-        }
+    /// The unit-norm 384-d embedding of `sentence`.
+    pub fn embed(&self, sentence: &str) -> Result<Vec<f32>> {
         let (ids, mask) = self.tokenizer.encode_padded::<MAX_TOKENS>(sentence);
-        let v = self.embed_ids(&ids, &mask)?;
-        self.cache.insert(sentence.to_string(), v.clone());
-        Ok(v)
+        self.embed_ids(&ids, &mask)
     }
 }

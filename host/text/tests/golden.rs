@@ -73,7 +73,7 @@ fn token_ids_match_the_hf_tokenizer() {
 
 #[test]
 fn embeddings_match_sentence_transformers() {
-    let mut enc = TextEncoder::load(default_model_dir()).unwrap();
+    let enc = TextEncoder::load(default_model_dir()).unwrap();
     let want = npy::read::<f32>(repo_text().join("golden_embeddings.npy")).unwrap();
     let d = want.shape[1];
     let mut worst = 1.0f32;
