@@ -10,7 +10,7 @@ use ltm_benches::{frame, repo};
 use ltm_core::config::{self, ACTION_DIM, PROFILE_64, TEXT_EMBED_DIM};
 use ltm_core::ddim::{Ddim, DdimConfig};
 use ltm_core::model::{ActionHead, Denoiser};
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 
 fn ddim_schedule(c: &mut Criterion) {
@@ -77,7 +77,7 @@ fn system2_forecast_64(c: &mut Criterion) {
         g.throughput(Throughput::Elements(shape.pixels() as u64));
         let id = if offset == 0 { steps.to_string() } else { format!("{steps}@{offset}") };
         g.bench_with_input(BenchmarkId::new("steps", id), &steps, |b, _| {
-            b.iter(|| s2.forecast(black_box(&f), None, &text, 0, &mut flow))
+            b.iter(|| s2.forecast(&ForecastInput { frame: black_box(&f), prev: None, text: &text, seed: 0 }, &mut flow))
         });
     }
     g.finish();

@@ -26,6 +26,8 @@ use crate::motion;
 use crate::storage::Storage;
 use crate::system2::System2;
 
+pub use crate::system2::ForecastInput;
+
 /// Elements of a sentence embedding (`[TEXT_TOKENS, TEXT_EMBED_DIM]`).
 const TEXT_LEN: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
 
@@ -78,30 +80,23 @@ pub enum Freshness {
 ///
 /// ```
 /// use ltm_core::config::{flow_len, frame_len, ImageShape};
-/// use ltm_core::control::{Forecaster, Freshness, ZeroForecast};
+/// use ltm_core::control::{ForecastInput, Forecaster, Freshness, ZeroForecast};
 /// use ltm_core::f16;
 ///
 /// let shape = ImageShape { height: 8, width: 8 };
 /// let mut s2 = ZeroForecast(shape); // the "only System 1" ablation
 /// let (frame, text) = (vec![0u8; frame_len(shape)], [f16::ZERO; 384]);
 /// let mut out = vec![f16::ZERO; flow_len(shape)];
-/// assert_eq!(s2.forecast(&frame, None, &text, 7, &mut out), Ok(Freshness::Fresh));
+/// assert_eq!(s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 7 }, &mut out), Ok(Freshness::Fresh));
 /// assert!(out.iter().all(|v| v.to_f32() == 0.5)); // zero motion, encoded
 /// ```
 pub trait Forecaster {
     /// The image shape of frames and fields.
     fn shape(&self) -> ImageShape;
-    /// Forecasts from `frame` (x_i) given the encoded previous motion (`None`: zero motion),
-    /// the sentence embedding and a noise seed, into `out` (`[2, H, W]`, encoded), and says
-    /// whether that forecast is new or the last one kept.
-    fn forecast(
-        &mut self,
-        frame: &[u8],
-        prev: Option<&[f16]>,
-        text: &[f16],
-        seed: u64,
-        out: &mut [f16],
-    ) -> Result<Freshness, Error>;
+    /// Forecasts from `input` (x_i, the encoded previous motion, the sentence embedding, a
+    /// noise seed) into `out` (`[2, H, W]`, encoded), and says whether that forecast is new or
+    /// the last one kept.
+    fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error>;
     /// A new forecast is waiting to be picked up (a forecaster that runs elsewhere): the
     /// controller then forecasts early, as when System 1 asks for it. Default: never.
     fn fresh_pending(&self) -> bool {
@@ -113,15 +108,8 @@ impl<D: Denoiser> Forecaster for System2<'_, D> {
     fn shape(&self) -> ImageShape {
         System2::shape(self)
     }
-    fn forecast(
-        &mut self,
-        frame: &[u8],
-        prev: Option<&[f16]>,
-        text: &[f16],
-        seed: u64,
-        out: &mut [f16],
-    ) -> Result<Freshness, Error> {
-        System2::forecast(self, frame, prev, text, seed, out).map(|()| Freshness::Fresh)
+    fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error> {
+        System2::forecast(self, input, out).map(|()| Freshness::Fresh)
     }
 }
 
@@ -134,15 +122,8 @@ impl Forecaster for ZeroForecast {
     fn shape(&self) -> ImageShape {
         self.0
     }
-    fn forecast(
-        &mut self,
-        frame: &[u8],
-        _: Option<&[f16]>,
-        _: &[f16],
-        _: u64,
-        out: &mut [f16],
-    ) -> Result<Freshness, Error> {
-        check_len(Slot::Frame, config::frame_len(self.0), frame.len())?;
+    fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error> {
+        check_len(Slot::Frame, config::frame_len(self.0), input.frame.len())?;
         check_len(Slot::Forecast, config::flow_len(self.0), out.len())?;
         motion::fill_zero_motion(out);
         Ok(Freshness::Fresh)
@@ -597,8 +578,10 @@ impl<'a, F: Forecaster, M: ActionMapper> Controller<'a, F, M> {
         }
         let prev = if have_prev { Some(&*self.bufs.prev) } else { None };
         let seed = self.cfg.seed.wrapping_add(self.forecasts);
-        let fresh =
-            self.system2.forecast(obs.rgb, prev, &self.text, seed, &mut self.bufs.forecast).map_err(Fault::Forecast)?;
+        let fresh = self
+            .system2
+            .forecast(&ForecastInput { frame: obs.rgb, prev, text: &self.text, seed }, &mut self.bufs.forecast)
+            .map_err(Fault::Forecast)?;
         self.bufs.start_rgb.copy_from_slice(obs.rgb);
         self.forecasts += 1;
         self.since = Some(0);
@@ -644,15 +627,8 @@ mod tests {
         fn shape(&self) -> ImageShape {
             SHAPE
         }
-        fn forecast(
-            &mut self,
-            _: &[u8],
-            prev: Option<&[f16]>,
-            _: &[f16],
-            seed: u64,
-            out: &mut [f16],
-        ) -> Result<Freshness, Error> {
-            self.calls.push((seed, prev.map(|p| p[0].to_f32())));
+        fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error> {
+            self.calls.push((input.seed, input.prev.map(|p| p[0].to_f32())));
             if self.fail {
                 return Err(Error::Model(crate::ModelError::Backend));
             }

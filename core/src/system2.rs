@@ -45,13 +45,28 @@ impl System2Buffers<'static> {
     }
 }
 
+/// The inputs of one forecast ŷ(i, i+k) = D(x_i, y(i, i−k), c) (paper eq. 1).
+#[derive(Debug, Clone, Copy)]
+pub struct ForecastInput<'a> {
+    /// x_i, `H×W×3` bytes.
+    pub frame: &'a [u8],
+    /// The encoded previous motion y(i, i−k) (`[2, H, W]`): the *measured* motion from the
+    /// current frame x_i back to the past frame x_{i−k} (e.g. the core's dense flow on that
+    /// pair), not the previous forecast; `None` at the first call (zero motion).
+    pub prev: Option<&'a [f16]>,
+    /// The sentence embedding c (`[1, 384]`).
+    pub text: &'a [f16],
+    /// Noise seed: the same inputs and seed give a bit-identical forecast.
+    pub seed: u64,
+}
+
 /// A System-2 forecaster bound to one denoiser, one shape and one step count.
 ///
 /// ```
 /// use ltm_core::config::{ImageShape, flow_len, frame_len};
 /// use ltm_core::ddim::{DdimConfig, Prediction};
 /// use ltm_core::model::Denoiser;
-/// use ltm_core::system2::{System2, System2Buffers};
+/// use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 /// use ltm_core::{ModelError, f16};
 ///
 /// /// v-prediction of "no motion" at t = 999: x₀ = √ᾱ·x_t − √(1−ᾱ)·v = 0 needs v = x_t·√ᾱ/√(1−ᾱ).
@@ -79,7 +94,7 @@ impl System2Buffers<'static> {
 /// let mut s2 = System2::new(den, cfg, System2Buffers::owned(s)).unwrap();
 /// let (frame, text) = (vec![128u8; frame_len(s)], [f16::ZERO; 384]);
 /// let mut out = vec![f16::ZERO; flow_len(s)];
-/// s2.forecast(&frame, None, &text, 42, &mut out).unwrap();
+/// s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 42 }, &mut out).unwrap();
 /// assert!(out.iter().all(|v| (v.to_f32() - 0.5).abs() < 1e-2)); // zero motion, encoded
 /// ```
 #[derive(Debug)]
@@ -116,21 +131,10 @@ impl<'a, D: Denoiser> System2<'a, D> {
         &self.denoiser
     }
 
-    /// Forecasts the motion from `frame` (x_i, `H×W×3` bytes) to k steps ahead.
-    ///
-    /// `prev_flow` is the encoded motion y(i, i−k) (`[2, H, W]`): the *measured* motion from
-    /// the current frame x_i back to the past frame x_{i−k} (e.g. the core's dense flow on
-    /// that pair), not the previous forecast; `None` at the first call (zero motion). `text`
-    /// is the sentence embedding. `out_flow` receives the encoded forecast ŷ(i, i+k). The
-    /// same inputs and `seed` give a bit-identical forecast.
-    pub fn forecast(
-        &mut self,
-        frame: &[u8],
-        prev_flow: Option<&[f16]>,
-        text: &[f16],
-        seed: u64,
-        out_flow: &mut [f16],
-    ) -> Result<(), Error> {
+    /// Forecasts the motion k steps ahead of `input.frame` into `out_flow` (encoded ŷ(i, i+k),
+    /// `[2, H, W]`).
+    pub fn forecast(&mut self, input: &ForecastInput<'_>, out_flow: &mut [f16]) -> Result<(), Error> {
+        let ForecastInput { frame, prev: prev_flow, text, seed } = *input;
         let n = self.shape.pixels();
         let flow_n = config::flow_len(self.shape);
         check_len(Slot::Forecast, flow_n, out_flow.len())?;
@@ -223,7 +227,7 @@ mod tests {
         let prev = std::vec![f16::from_f32(prev_enc); no];
         let text = std::vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM];
         let mut out = std::vec![f16::ZERO; no];
-        s2.forecast(&frame, Some(&prev), &text, 3, &mut out).unwrap();
+        s2.forecast(&ForecastInput { frame: &frame, prev: Some(&prev), text: &text, seed: 3 }, &mut out).unwrap();
         assert!(out.iter().all(|v| *v == out[0]));
         (out[0].to_f32(), s2.denoiser().seen_prev)
     }

@@ -11,7 +11,7 @@ use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
 use ltm_core::ddim::DdimConfig;
 use ltm_core::model::Denoiser;
 use ltm_core::motion;
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::TractUnet;
 use ltm_firmware_sim::bus::crc_f16;
 use ltm_firmware_sim::clock::VirtualClock;
@@ -205,9 +205,10 @@ impl Coproc {
         }
         let seq = req.seq;
         let t0 = Instant::now();
+        let input = ForecastInput { frame: req.frame, prev: req.prev, text: &self.text, seed: req.seed };
         let r = match &mut self.model {
-            Model::Tract(s) => s.forecast(req.frame, req.prev, &self.text, req.seed, self.out),
-            Model::ClosedForm(s) => s.forecast(req.frame, req.prev, &self.text, req.seed, self.out),
+            Model::Tract(s) => s.forecast(&input, self.out),
+            Model::ClosedForm(s) => s.forecast(&input, self.out),
             Model::Scripted => {
                 Scripted::forecast(req.frame, self.out);
                 Ok(())

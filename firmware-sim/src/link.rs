@@ -13,7 +13,7 @@
 
 use half::f16;
 use ltm_core::config::{self, ImageShape};
-use ltm_core::control::{Forecaster, Freshness};
+use ltm_core::control::{ForecastInput, Forecaster, Freshness};
 use ltm_core::error::{Error, Slot, Stage, check_len};
 use ltm_core::scalar::all_finite;
 
@@ -221,14 +221,9 @@ impl Forecaster for LinkForecaster<'_> {
         self.shape
     }
 
-    fn forecast(
-        &mut self,
-        frame: &[u8],
-        prev: Option<&[f16]>,
-        _text: &[f16],
-        seed: u64,
-        out: &mut [f16],
-    ) -> Result<Freshness, Error> {
+    fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error> {
+        // the text embedding does not travel: the co-processor has its own copy
+        let ForecastInput { frame, prev, seed, .. } = *input;
         check_len(Slot::Frame, self.bufs.tx_frame.len(), frame.len())?;
         check_len(Slot::Forecast, self.bufs.last.len(), out.len())?;
         if let Some(p) = prev {
@@ -285,25 +280,35 @@ mod tests {
         let mut l = link(&mut s);
         let (frame, mut out, text) = ([1u8; 192], [f16::ZERO; 128], [f16::ZERO; 384]);
         l.service(0);
-        assert_eq!(l.forecast(&frame, None, &text, 7, &mut out), Err(Error::NotReady), "nothing yet");
+        assert_eq!(
+            l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 7 }, &mut out),
+            Err(Error::NotReady),
+            "nothing yet"
+        );
         let r = l.take_request().unwrap();
         assert_eq!((r.seq, r.seed, r.prev.is_none()), (1, 7, true));
         let good = [f16::from_f32(0.5); 128];
         // a corrupted answer is dropped and the request posted again
         l.respond(1, &good, crc_f16(&good) ^ 1);
         l.service(1);
-        assert!(l.forecast(&frame, None, &text, 8, &mut out).is_err());
+        assert!(l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 8 }, &mut out).is_err());
         assert_eq!(l.stats.bad_crc, 1);
         let seq = l.take_request().unwrap().seq;
         l.respond(seq, &good, crc_f16(&good));
         l.service(2);
         assert!(l.fresh_pending());
-        assert_eq!(l.forecast(&frame, None, &text, 9, &mut out), Ok(Freshness::Fresh));
+        assert_eq!(
+            l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 9 }, &mut out),
+            Ok(Freshness::Fresh)
+        );
         assert_eq!(out[0].to_f32(), 0.5);
         assert!(!l.fresh_pending());
         // late: the last forecast again, a request goes out
         l.service(3);
-        assert_eq!(l.forecast(&frame, None, &text, 10, &mut out), Ok(Freshness::Kept));
+        assert_eq!(
+            l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 10 }, &mut out),
+            Ok(Freshness::Kept)
+        );
         assert!(l.busy());
         // NaN answer → rejected with a named error
         let seq = l.take_request().unwrap().seq;
@@ -311,18 +316,24 @@ mod tests {
         bad[3] = f16::NAN;
         l.respond(seq, &bad, crc_f16(&bad));
         l.service(4);
-        assert_eq!(l.forecast(&frame, None, &text, 11, &mut out), Err(Error::NonFinite(Stage::Denoiser)));
+        assert_eq!(
+            l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 11 }, &mut out),
+            Err(Error::NonFinite(Stage::Denoiser))
+        );
         // silence: timeout, then expiry
         l.service(5);
-        let _ = l.forecast(&frame, None, &text, 12, &mut out);
+        let _ = l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 12 }, &mut out);
         assert!(l.busy());
         assert!(l.service(9), "timed out");
         l.service(11);
-        assert_eq!(l.forecast(&frame, None, &text, 13, &mut out), Err(Error::Expired));
+        assert_eq!(
+            l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 13 }, &mut out),
+            Err(Error::Expired)
+        );
         // an answer to a given-up request is ignored
         l.service(20);
         l.respond(1, &good, crc_f16(&good));
-        let _ = l.forecast(&frame, None, &text, 14, &mut out);
+        let _ = l.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 14 }, &mut out);
         assert_eq!(l.stats.bad_seq, 1);
     }
 }

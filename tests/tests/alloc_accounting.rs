@@ -11,7 +11,7 @@ use ltm_core::config::{ACTION_DIM, ImageShape, PROFILE_64, PROFILE_128, TEXT_EMB
 use ltm_core::ddim::DdimConfig;
 use ltm_core::model::{ActionHead, Denoiser};
 use ltm_core::system1::LearnedSystem1;
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::{TractUnet, TractVit};
 use ltm_core::{ModelError, config};
 use ltm_tests::{ClosedFormDenoiser, CountingAlloc, count_allocs, repo, synthetic_frame};
@@ -56,8 +56,8 @@ fn core_control_step_allocates_nothing_after_init() {
 
         // steady state: a System-2 forecast (25 DDIM steps) and ten System-1 steps
         let (r, n, bytes) = count_allocs(|| -> Result<[f32; 4], ltm_core::Error> {
-            s2.forecast(&frame0, None, &text, 5, &mut flow)?;
-            s2.forecast(&frame1, Some(&prev), &text, 6, &mut flow)?;
+            s2.forecast(&ForecastInput { frame: &frame0, prev: None, text: &text, seed: 5 }, &mut flow)?;
+            s2.forecast(&ForecastInput { frame: &frame1, prev: Some(&prev), text: &text, seed: 6 }, &mut flow)?;
             let mut last = [0.0; 4];
             for _ in 0..10 {
                 last = s1.act(&flow, &frame0, &frame1)?;

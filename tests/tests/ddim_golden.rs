@@ -125,7 +125,7 @@ fn trajectories_match_diffusers() {
 #[test]
 fn system2_forecast_is_the_diffusers_trajectory() {
     use ltm_core::config::{ImageShape, TEXT_EMBED_DIM};
-    use ltm_core::system2::{System2, System2Buffers};
+    use ltm_core::system2::{ForecastInput, System2, System2Buffers};
     let shape = ImageShape { height: 8, width: 8 };
     for (name, seed, c) in cases() {
         let traj = golden(&format!("{name}_trajectory.npy"));
@@ -138,7 +138,11 @@ fn system2_forecast_is_the_diffusers_trajectory() {
         let mut s2 = System2::new(den, c, System2Buffers::new(&mut a, &mut b)).unwrap();
         let mut out = vec![f16::ZERO; n_out];
         let frame = vec![128u8; 3 * shape.pixels()];
-        s2.forecast(&frame, None, &vec![f16::ZERO; TEXT_EMBED_DIM], seed, &mut out).unwrap();
+        s2.forecast(
+            &ForecastInput { frame: &frame, prev: None, text: &vec![f16::ZERO; TEXT_EMBED_DIM], seed },
+            &mut out,
+        )
+        .unwrap();
         assert_eq!(s2.denoiser().calls, c.steps);
         let got = out.iter().map(|v| 2.0 * v.to_f32() - 1.0);
         let err = max_abs_diff(got, last.iter().map(|v| v.clamp(-1.0, 1.0)));

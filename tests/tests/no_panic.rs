@@ -7,7 +7,7 @@ use ltm_core::ddim::{Ddim, DdimConfig, Prediction};
 use ltm_core::model::ActionHead;
 use ltm_core::rng::NoiseRng;
 use ltm_core::system1::LearnedSystem1;
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::{Error, ModelError, motion};
 use ltm_tests::ClosedFormDenoiser;
 
@@ -91,7 +91,15 @@ fn random_bad_inputs_never_panic() {
                 let text = wild_f16(&mut r, lt);
                 let mut out = vec![f16::ZERO; len_near(&mut r, n_out)];
                 let with_prev = r.next_u64().is_multiple_of(2);
-                match s2.forecast(&frame, with_prev.then_some(&prev[..]), &text, r.next_u64(), &mut out) {
+                match s2.forecast(
+                    &ForecastInput {
+                        frame: &frame,
+                        prev: with_prev.then_some(&prev[..]),
+                        text: &text,
+                        seed: r.next_u64(),
+                    },
+                    &mut out,
+                ) {
                     Ok(()) => {
                         oks += 1;
                         assert!(out.iter().all(|v| (0.0..=1.0).contains(&v.to_f32())), "encoded output out of range");

@@ -10,7 +10,7 @@ use ltm_core::config::{ACTION_DIM, PROFILE_64, TEXT_EMBED_DIM};
 use ltm_core::ddim::DdimConfig;
 use ltm_core::error::{Error, Slot, Stage};
 use ltm_core::model::{ActionHead, Denoiser};
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet, TractVit};
 use ltm_core::{ModelError, config};
 use ltm_models::npy;
@@ -96,20 +96,40 @@ fn wrong_shapes_and_nan_inputs_are_named_errors() {
     let mut flow = vec![f16::ZERO; n_out];
     let mut prev = vec![f16::from_f32(0.5); n_out];
     prev[17] = f16::NAN;
-    assert_eq!(s2.forecast(&frame, Some(&prev), &text, 0, &mut flow), Err(Error::NonFinite(Stage::Input)));
+    assert_eq!(
+        s2.forecast(&ForecastInput { frame: &frame, prev: Some(&prev), text: &text, seed: 0 }, &mut flow),
+        Err(Error::NonFinite(Stage::Input))
+    );
     let mut bad_text = text.clone();
     bad_text[3] = f16::INFINITY;
-    assert_eq!(s2.forecast(&frame, None, &bad_text, 0, &mut flow), Err(Error::NonFinite(Stage::Input)));
+    assert_eq!(
+        s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &bad_text, seed: 0 }, &mut flow),
+        Err(Error::NonFinite(Stage::Input))
+    );
     let slot_of = |r: Result<(), Error>| match r {
         Err(Error::Length { slot, .. }) => Some(slot),
         _ => None,
     };
-    assert_eq!(slot_of(s2.forecast(&frame[1..], None, &text, 0, &mut flow)), Some(Slot::Frame));
-    assert_eq!(slot_of(s2.forecast(&frame, None, &text[1..], 0, &mut flow)), Some(Slot::Text));
+    assert_eq!(
+        slot_of(s2.forecast(&ForecastInput { frame: &frame[1..], prev: None, text: &text, seed: 0 }, &mut flow)),
+        Some(Slot::Frame)
+    );
+    assert_eq!(
+        slot_of(s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text[1..], seed: 0 }, &mut flow)),
+        Some(Slot::Text)
+    );
     let good_prev = vec![f16::from_f32(0.5); n_out];
-    assert_eq!(slot_of(s2.forecast(&frame, Some(&good_prev[1..]), &text, 0, &mut flow)), Some(Slot::PrevMotion));
-    assert_eq!(slot_of(s2.forecast(&frame, None, &text, 0, &mut flow[1..])), Some(Slot::Forecast));
-    s2.forecast(&frame, None, &text, 0, &mut flow).unwrap();
+    assert_eq!(
+        slot_of(
+            s2.forecast(&ForecastInput { frame: &frame, prev: Some(&good_prev[1..]), text: &text, seed: 0 }, &mut flow)
+        ),
+        Some(Slot::PrevMotion)
+    );
+    assert_eq!(
+        slot_of(s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 0 }, &mut flow[1..])),
+        Some(Slot::Forecast)
+    );
+    s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 0 }, &mut flow).unwrap();
     assert!(flow.iter().all(|v| v.to_f32().is_finite() && (0.0..=1.0).contains(&v.to_f32())));
 }
 
@@ -123,9 +143,9 @@ fn same_seed_gives_bit_identical_forecast_through_tract() {
     let frame = synthetic_frame(64, 64, 3);
     let text: Vec<f16> = (0..TEXT_EMBED_DIM).map(|i| f16::from_f32((i as f32 * 0.37).sin() * 0.1)).collect();
     let (mut f1, mut f2, mut f3) = (vec![f16::ZERO; n_out], vec![f16::ZERO; n_out], vec![f16::ZERO; n_out]);
-    s2.forecast(&frame, None, &text, 11, &mut f1).unwrap();
-    s2.forecast(&frame, None, &text, 11, &mut f2).unwrap();
-    s2.forecast(&frame, None, &text, 12, &mut f3).unwrap();
+    s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 11 }, &mut f1).unwrap();
+    s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 11 }, &mut f2).unwrap();
+    s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: 12 }, &mut f3).unwrap();
     assert_eq!(f1, f2);
     assert_ne!(f1, f3);
 }
@@ -139,7 +159,15 @@ fn nan_from_the_model_is_caught() {
     let (mut a, mut b) = (vec![f16::ZERO; n_in], vec![f16::ZERO; n_out]);
     let mut s2 = System2::new(den, DdimConfig::default(), System2Buffers::new(&mut a, &mut b)).unwrap();
     let mut flow = vec![f16::ZERO; n_out];
-    let r = s2.forecast(&synthetic_frame(64, 64, 0), None, &vec![f16::ZERO; TEXT_EMBED_DIM], 0, &mut flow);
+    let r = s2.forecast(
+        &ForecastInput {
+            frame: &synthetic_frame(64, 64, 0),
+            prev: None,
+            text: &vec![f16::ZERO; TEXT_EMBED_DIM],
+            seed: 0,
+        },
+        &mut flow,
+    );
     assert_eq!(r, Err(Error::NonFinite(Stage::Denoiser)));
     assert_eq!(s2.denoiser().calls, 3);
 }

@@ -31,7 +31,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use half::f16;
-use ltm_core::control::{ActionMapper, Forecaster, Observation};
+use ltm_core::control::{ActionMapper, ForecastInput, Forecaster, Observation};
 use ltm_core::ltm_h::{LtmH, Plan};
 use ltm_core::motion;
 use ltm_models::text::TEXT_LEN;
@@ -358,7 +358,10 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
         let prev = (t > 0).then(|| ep.field(&ep.flow_prev, t));
         let noise = seed.wrapping_add(m.seed.wrapping_mul(1000)).wrapping_add(n as u64);
         let mut forecast = vec![f16::ZERO; oracle.len()];
-        let made = sys2.forecast(obs.rgb, prev.as_deref(), &text, noise, &mut forecast);
+        let made = sys2.forecast(
+            &ForecastInput { frame: obs.rgb, prev: prev.as_deref(), text: &text, seed: noise },
+            &mut forecast,
+        );
         let system2_ms = sys2.take_ms();
         let planned: std::result::Result<Plan, String> = match made {
             Err(e) => Err(format!("System 2: {e} {}", sys2.last_error()).trim().to_owned()),

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use half::f16;
 use ltm_core::config::{self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS};
 use ltm_core::ddim::{DdimConfig, Prediction};
-use ltm_core::system2::{System2, System2Buffers};
+use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet};
 
 use crate::{npy, viz};
@@ -128,7 +128,7 @@ pub fn run(a: Args) -> Result<()> {
 
     let mut flow = vec![f16::ZERO; n_out];
     let t1 = Instant::now();
-    s2.forecast(&frame, None, &text, a.seed, &mut flow).map_err(|e| {
+    s2.forecast(&ForecastInput { frame: &frame, prev: None, text: &text, seed: a.seed }, &mut flow).map_err(|e| {
         let detail = s2.denoiser().last_error().unwrap_or("");
         anyhow::anyhow!("forecast failed: {e} {detail}")
     })?;

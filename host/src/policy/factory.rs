@@ -14,8 +14,8 @@ use half::f16;
 use ltm_core::Error;
 use ltm_core::config::{self, ImageShape};
 use ltm_core::control::{
-    Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, Forecaster, Freshness, Observation,
-    ZeroForecast,
+    Act, ActionMapper, Controller, ControllerBuffers, ControllerConfig, ForecastInput, Forecaster, Freshness,
+    Observation, ZeroForecast,
 };
 use ltm_core::error::Slot;
 use ltm_core::flow::{self, DenseFlow, FlowConfig};
@@ -82,22 +82,15 @@ impl Forecaster for AnyForecaster {
             System2Choice::Oracle(s, _) => *s,
         }
     }
-    fn forecast(
-        &mut self,
-        frame: &[u8],
-        prev: Option<&[f16]>,
-        text: &[f16],
-        seed: u64,
-        out: &mut [f16],
-    ) -> Result<Freshness, Error> {
+    fn forecast(&mut self, input: &ForecastInput<'_>, out: &mut [f16]) -> Result<Freshness, Error> {
         match &mut self.kind {
             System2Choice::Unet(s) => {
                 let t0 = Instant::now();
-                let r = s.forecast(frame, prev, text, seed, out);
+                let r = s.forecast(input, out);
                 self.last_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 r.map(|()| Freshness::Fresh)
             }
-            System2Choice::Zero(z) => z.forecast(frame, prev, text, seed, out),
+            System2Choice::Zero(z) => z.forecast(input, out),
             System2Choice::Oracle(_, f) if f.len() == out.len() => {
                 out.copy_from_slice(f);
                 Ok(Freshness::Fresh)
