@@ -63,6 +63,8 @@ pub const UNET_OUT_CHANNELS: usize = 2;
 pub const TEXT_EMBED_DIM: usize = 384;
 /// Tokens of text conditioning the U-Net cross-attends to (one sentence embedding).
 pub const TEXT_TOKENS: usize = 1;
+/// Elements of one sentence embedding, `[TEXT_TOKENS, TEXT_EMBED_DIM]`.
+pub const TEXT_LEN: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
 
 /// ViT-T input channels, in this order: `[flow(2), x_i(3), x_{i+j}(3)]`.
 pub const VIT_IN_CHANNELS: usize = 8;

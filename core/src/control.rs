@@ -18,7 +18,7 @@
 
 use half::f16;
 
-use crate::config::{self, ACTION_DIM, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS};
+use crate::config::{self, ACTION_DIM, ImageShape, TEXT_LEN};
 use crate::error::{Error, Slot, Stage, check_len};
 use crate::flow::DenseFlow;
 use crate::model::Denoiser;
@@ -27,9 +27,6 @@ use crate::storage::Storage;
 use crate::system2::System2;
 
 pub use crate::system2::ForecastInput;
-
-/// Elements of a sentence embedding (`[TEXT_TOKENS, TEXT_EMBED_DIM]`).
-const TEXT_LEN: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
 
 /// What the robot senses at one control step. Frames are interleaved `H×W×3` RGB bytes at
 /// the controller's shape; `depth` and `seg` (`H×W`, optional) feed mappings that lift pixels

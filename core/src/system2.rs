@@ -6,7 +6,7 @@
 
 use half::f16;
 
-use crate::config::{self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS, UNET_PREV_FLOW_AT, UNET_RGB_AT};
+use crate::config::{self, ImageShape, TEXT_LEN, UNET_PREV_FLOW_AT, UNET_RGB_AT};
 use crate::ddim::{Ddim, DdimConfig};
 use crate::error::{Error, Slot, Stage, check_len};
 use crate::model::Denoiser;
@@ -138,7 +138,7 @@ impl<'a, D: Denoiser> System2<'a, D> {
         let n = self.shape.pixels();
         let flow_n = config::flow_len(self.shape);
         check_len(Slot::Forecast, flow_n, out_flow.len())?;
-        check_len(Slot::Text, TEXT_TOKENS * TEXT_EMBED_DIM, text.len())?;
+        check_len(Slot::Text, TEXT_LEN, text.len())?;
         if !all_finite(text) {
             return Err(Error::NonFinite(Stage::Input));
         }
@@ -225,7 +225,7 @@ mod tests {
         let mut s2 = System2::new(den, cfg, System2Buffers::new(&mut a[..], &mut b[..])).unwrap();
         let frame = std::vec![128u8; shape.pixels() * 3];
         let prev = std::vec![f16::from_f32(prev_enc); no];
-        let text = std::vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM];
+        let text = std::vec![f16::ZERO; TEXT_LEN];
         let mut out = std::vec![f16::ZERO; no];
         s2.forecast(&ForecastInput { frame: &frame, prev: Some(&prev), text: &text, seed: 3 }, &mut out).unwrap();
         assert!(out.iter().all(|v| *v == out[0]));

@@ -106,16 +106,9 @@ pub fn pick_model(dir: &std::path::Path, steps: usize) -> Result<(std::path::Pat
     let m = ltm_models::Manifest::read(dir)?;
     let has_student = m.models.iter().any(|e| e.role == "system2" && e.variant == "student" && e.size == SHAPE.width);
     // the student with the manifest's own schedule, the teacher at `steps` (no offset)
-    let (e, schedule) = if has_student {
-        let e = m.system2("student", SHAPE.width)?;
-        let s = e.schedule(None, None)?;
-        (e, s)
-    } else {
-        let e = m.system2("teacher", SHAPE.width)?;
-        let s = e.schedule(Some(steps), None)?;
-        (e, s)
-    };
-    let ltm_models::Schedule { steps, steps_offset } = schedule;
+    let (variant, steps) = if has_student { ("student", None) } else { ("teacher", Some(steps)) };
+    let e = m.system2(variant, SHAPE.width)?;
+    let ltm_models::Schedule { steps, steps_offset } = e.schedule(steps, None)?;
     let cfg = e.ddim(steps, steps_offset)?;
     let at = if steps_offset > 0 { format!(" at offset {steps_offset}") } else { String::new() };
     let desc = format!("{} ({steps} DDIM steps{at}, signal scale {})", e.file, cfg.signal_scale);

@@ -18,13 +18,13 @@ pub enum Tag {
 }
 
 thread_local! {
-    pub static TAG: Cell<u8> = const { Cell::new(0) };
+    static TAG: Cell<u8> = const { Cell::new(0) };
 }
 
-pub static LOCKED: AtomicBool = AtomicBool::new(false);
+static LOCKED: AtomicBool = AtomicBool::new(false);
 static ALLOCS: [AtomicU64; 3] = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
 static BYTES: [AtomicU64; 3] = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
-pub static REFUSED: AtomicU64 = AtomicU64::new(0);
+static REFUSED: AtomicU64 = AtomicU64::new(0);
 
 struct GuardAlloc;
 
@@ -55,6 +55,7 @@ pub fn tagged<T>(tag: Tag, f: impl FnOnce() -> T) -> T {
     r
 }
 
+/// `(allocations, bytes)` so far per [`Tag`].
 pub fn counts() -> [(u64, u64); 3] {
     std::array::from_fn(|i| (ALLOCS[i].load(Ordering::SeqCst), BYTES[i].load(Ordering::SeqCst)))
 }

@@ -4,7 +4,7 @@
 use core::fmt;
 
 use half::f16;
-use ltm_core::config::{self, ImageShape, PROFILE_64, TEXT_EMBED_DIM, TEXT_TOKENS};
+use ltm_core::config::{self, ImageShape, PROFILE_64};
 use ltm_core::flow;
 
 use crate::bus::FrameSlot;
@@ -21,7 +21,7 @@ pub const FLOW: usize = config::flow_len(SHAPE);
 /// `[1, 7, H, W]` elements of the U-Net input.
 pub const UNET_IN: usize = config::unet_input_len(SHAPE);
 /// Elements of the sentence embedding.
-pub const TEXT: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
+pub const TEXT: usize = config::TEXT_LEN;
 /// `f32` elements of the dense-flow scratch.
 pub const FLOW_SCRATCH: usize = flow::scratch_len(SHAPE);
 

@@ -63,6 +63,25 @@ pub struct ModelEntry {
     pub path: PathBuf,
 }
 
+/// How many DDIM calls a System-2 model runs and where its timesteps start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Schedule {
+    /// DDIM steps (denoiser calls) per forecast.
+    pub steps: usize,
+    /// Added to every DDIM timestep (diffusers' `steps_offset`).
+    pub steps_offset: u32,
+}
+
+impl std::fmt::Display for Schedule {
+    /// `steps=2 steps-offset=250` (`steps=4` without an offset).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.steps_offset {
+            0 => write!(f, "steps={}", self.steps),
+            o => write!(f, "steps={} steps-offset={o}", self.steps),
+        }
+    }
+}
+
 impl ModelEntry {
     /// The DDIM parameterisation.
     pub fn prediction(&self) -> Result<Prediction> {
@@ -84,28 +103,7 @@ impl ModelEntry {
         })?;
         Ok(cfg)
     }
-}
 
-/// How many DDIM calls a System-2 model runs and where its timesteps start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Schedule {
-    /// DDIM steps (denoiser calls) per forecast.
-    pub steps: usize,
-    /// Added to every DDIM timestep (diffusers' `steps_offset`).
-    pub steps_offset: u32,
-}
-
-impl std::fmt::Display for Schedule {
-    /// `steps=2 steps-offset=250` (`steps=4` without an offset).
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.steps_offset {
-            0 => write!(f, "steps={}", self.steps),
-            o => write!(f, "steps={} steps-offset={o}", self.steps),
-        }
-    }
-}
-
-impl ModelEntry {
     /// The schedule to run this System-2 model with: `steps` (default: the manifest's) and
     /// `steps_offset` (default: the manifest's with the manifest's step count, 0 with an
     /// explicit `steps`), checked by building the sampler.

@@ -5,10 +5,7 @@ use std::collections::VecDeque;
 
 use anyhow::Result;
 use half::f16;
-use ltm_core::config::{TEXT_EMBED_DIM, TEXT_TOKENS};
-
-/// Elements of one embedding (`[TEXT_TOKENS, TEXT_EMBED_DIM]`).
-pub const TEXT_LEN: usize = TEXT_TOKENS * TEXT_EMBED_DIM;
+pub use ltm_core::config::TEXT_LEN;
 
 /// The core's embedding of one sentence.
 pub type Embedding = [f16; TEXT_LEN];

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use half::f16;
-use ltm_core::config::{self, ImageShape, TEXT_EMBED_DIM, TEXT_TOKENS};
+use ltm_core::config::{self, ImageShape, TEXT_LEN};
 use ltm_core::ddim::{DdimConfig, Prediction};
 use ltm_core::system2::{ForecastInput, System2, System2Buffers};
 use ltm_core::tract_rt::{RunnerOptions, TractUnet};
@@ -103,12 +103,12 @@ pub fn run(a: Args) -> Result<()> {
         }
         (None, Some(p)) => {
             let arr = npy::read::<f32>(p)?;
-            if arr.data.len() != TEXT_TOKENS * TEXT_EMBED_DIM {
-                bail!("{}: text embedding has {} values, expected {TEXT_EMBED_DIM}", p.display(), arr.data.len());
+            if arr.data.len() != TEXT_LEN {
+                bail!("{}: text embedding has {} values, expected {TEXT_LEN}", p.display(), arr.data.len());
             }
             arr.data.iter().map(|&v| f16::from_f32(v)).collect()
         }
-        (None, None) => vec![f16::ZERO; TEXT_TOKENS * TEXT_EMBED_DIM],
+        (None, None) => vec![f16::ZERO; TEXT_LEN],
     };
 
     let t0 = Instant::now();

@@ -63,13 +63,6 @@ impl<'f> LtmPolicy<'f> {
         }
     }
 
-    /// The controller of this episode.
-    pub fn controller(&self) -> Option<&Ctl> {
-        self.ctl.as_ref()
-    }
-}
-
-impl LtmPolicy<'_> {
     /// Keep a copy of every forecast (for pictures).
     pub fn record_forecasts(&mut self) {
         self.record = true;
