@@ -10,8 +10,8 @@ the step's x0 estimate, sqrt(|x0_hat - x0|^2 + 0.01), with pixels whose true mot
 motion has about unit spread. Learning rate: constant after a short warm-up, cosine cool-down
 over the last `--cooldown` fraction of `--iters`. EMA weights are kept, validated and exported.
 
-Data: every shard under `--shards` (comma-separated folders), memory-mapped; the folder list is
-rescanned every `--rescan-every` iterations, so shards recorded while training runs join it.
+Data: every shard under `--shards` (comma-separated folders, each optionally `folder:weight` to
+draw its pairs more often, as DAgger shards are), memory-mapped; the folder list is rescanned every `--rescan-every` iterations, so shards recorded while training runs join it.
 The previous motion is corrupted as in the paper (50 %: Gaussian noise of random amount) and,
 with `--prev-short` probability, shortened to a random fraction (an early replan gives the
 controller 2..k steps of previous motion, not k; the recorded prev motion spans k, so a shorter
@@ -38,18 +38,33 @@ from distill_system2 import a_of, ddim_step, gripper_means, leading
 
 
 class ShardPool:
-    """Random pairs from memory-mapped shards; `rescan()` adds shards that appeared since."""
+    """Random pairs from memory-mapped shards; `rescan()` adds shards that appeared since.
+
+    `roots` is a comma-separated list of folders, each optionally `folder:weight`: a pair under a
+    root of weight w is drawn w times as often as one under a root of weight 1 (e.g. DAgger shards,
+    few but from the states the loop visits)."""
 
     def __init__(self, roots):
-        self.roots = [pathlib.Path(r) for r in str(roots).split(",") if r]
-        self.shards, self.names = [], set()
+        self.roots = []
+        for r in str(roots).split(","):
+            if not r:
+                continue
+            path, _, w = r.partition(":")
+            try:
+                weight = float(w) if w else 1.0
+            except ValueError:
+                raise SystemExit(f"shard root {r!r}: weight {w!r} is not a number") from None
+            if not weight > 0:
+                raise SystemExit(f"shard root {r!r}: weight must be > 0")
+            self.roots.append((pathlib.Path(path), weight))
+        self.shards, self.names, self.weights = [], set(), []
         self.rescan()
         if not self.shards:
             raise SystemExit(f"no shards under {roots} (write some with models/shard_data.py)")
 
     def rescan(self):
         added = 0
-        for r in self.roots:
+        for r, weight in self.roots:
             for d in sorted(r.glob("shard_*")):
                 if d.name.endswith(".partial") or d.name in self.names or not (d / "meta.json").exists():
                     continue
@@ -59,6 +74,7 @@ class ShardPool:
                 s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in ("rgb", "target", "prev", "grip", "task")}
                 s["meta"] = m
                 self.shards.append(s)
+                self.weights.append(weight)
                 self.names.add(d.name)
                 added += 1
         self.sizes = np.array([len(s["task"]) for s in self.shards])
@@ -75,11 +91,14 @@ class ShardPool:
         seeds = sorted({x for s in self.shards for x in s["meta"]["seeds"]})
         eps = sum(len(s["meta"]["episodes"]) for s in self.shards)
         span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
-        return f"{len(self.shards)} shards, {eps} episodes, {len(self)} pairs, {span}"
+        heavy = sum(int(s) for s, w in zip(self.sizes, self.weights) if w != 1.0)
+        extra = f" ({heavy} of them weighted)" if heavy else ""
+        return f"{len(self.shards)} shards, {eps} episodes, {len(self)} pairs{extra}, {span}"
 
     def batch(self, n, rng, text_of):
         """(rgb [n,3,H,W] in [-1,1], prev [n,2,H,W], target [n,2,H,W], text [n,1,384], grip [n,H,W])."""
-        p = self.sizes / self.sizes.sum()
+        p = self.sizes * np.array(self.weights)
+        p = p / p.sum()
         which = rng.choice(len(self.shards), size=n, p=p)
         rgb, tgt, prev, grip, text = [], [], [], [], []
         for si in which:

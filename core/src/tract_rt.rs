@@ -140,6 +140,19 @@ impl Session {
         Ok(Session { state, inputs, names, out_shape: out_shape.to_vec(), last_error: None })
     }
 
+    /// A second session on the same plan: the optimised graph and its weights are shared
+    /// (an `Arc`), the state and input tensors are new, so the two run independently and give
+    /// the same results.
+    fn fork(&self) -> Result<Self, String> {
+        let state = self.state.plan().spawn().map_err(|e| format!("{e:#}"))?;
+        let inputs = self
+            .inputs
+            .iter()
+            .map(|t| Tensor::zero_dt(t.datum_type(), t.shape()).map(Arc::new).map_err(|e| format!("{e:#}")))
+            .collect::<Result<Vec<_>, String>>()?;
+        Ok(Session { state, inputs, names: self.names.clone(), out_shape: self.out_shape.clone(), last_error: None })
+    }
+
     /// Graph position of each input in `want`.
     fn positions<const N: usize>(&self, want: [&str; N]) -> Option<[usize; N]> {
         let mut out = [0usize; N];
@@ -244,6 +257,13 @@ impl TractUnet {
     pub fn last_error(&self) -> Option<&str> {
         self.session.last_error.as_deref()
     }
+
+    /// Another runner on the same loaded model (weights and plan shared, state its own):
+    /// what a server gives each session instead of loading the file again.
+    pub fn fork(&self) -> Result<Self, ModelError> {
+        let session = self.session.fork().map_err(|_| ModelError::Backend)?;
+        Ok(TractUnet { shape: self.shape, session, order: self.order })
+    }
 }
 
 impl Denoiser for TractUnet {
@@ -300,6 +320,11 @@ impl TractVit {
     /// tract's message for the last [`ModelError::Backend`].
     pub fn last_error(&self) -> Option<&str> {
         self.session.last_error.as_deref()
+    }
+
+    /// Another runner on the same loaded model (see [`TractUnet::fork`]).
+    pub fn fork(&self) -> Result<Self, ModelError> {
+        Ok(TractVit { shape: self.shape, session: self.session.fork().map_err(|_| ModelError::Backend)? })
     }
 }
 

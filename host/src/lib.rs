@@ -2,7 +2,9 @@
 //! Everything here may allocate and do I/O; nothing here is linked into firmware.
 
 pub mod cli;
+pub mod geometry;
 pub use ltm_models::manifest;
 pub mod policy;
+pub mod serve;
 pub use ltm_sim::npy;
 pub mod viz;

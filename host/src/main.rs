@@ -28,6 +28,8 @@ enum Cmd {
     EvalForecast(cli::eval_forecast::Args),
     /// Label a video (folder of frames or GIF) and a caption as a dataset episode.
     LabelVideo(cli::label_video::Args),
+    /// Serve the policy over WebSocket + msgpack (openpi's policy-server protocol).
+    Serve(cli::serve::Args),
 }
 
 fn main() -> Result<()> {
@@ -39,5 +41,6 @@ fn main() -> Result<()> {
         Cmd::Eval(a) => cli::eval::run(a),
         Cmd::EvalForecast(a) => cli::eval_forecast::run(a),
         Cmd::LabelVideo(a) => cli::label_video::run(a),
+        Cmd::Serve(a) => cli::serve::run(a),
     }
 }

@@ -17,6 +17,23 @@ fn body_ids(env: &Env, names: &[&str]) -> Result<Vec<i32>> {
     names.iter().map(|n| i32::try_from(env.body_id(n)?).context("body id")).collect()
 }
 
+/// The scene's body ids as LTM-H takes them (what a remote client sends at an episode's start).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SceneIds {
+    /// [`GRIPPER_BODIES`].
+    pub gripper: Vec<i32>,
+    /// [`STATIC_BODIES`].
+    pub statics: Vec<i32>,
+    /// [`FINGER_BODIES`], left then right.
+    pub fingers: [i32; 2],
+}
+
+/// The body ids of this episode's scene.
+pub fn scene_ids(env: &Env) -> Result<SceneIds> {
+    let [l, r] = body_ids(env, &FINGER_BODIES)?[..] else { anyhow::bail!("two finger bodies expected") };
+    Ok(SceneIds { gripper: body_ids(env, &GRIPPER_BODIES)?, statics: body_ids(env, &STATIC_BODIES)?, fingers: [l, r] })
+}
+
 /// The core camera model of a simulator camera.
 pub fn pinhole(cam: &Camera) -> Result<Pinhole> {
     let f = |v: f64| v as f32;
@@ -35,14 +52,14 @@ pub fn pinhole(cam: &Camera) -> Result<Pinhole> {
 /// LTM-H for this episode's scene seen through `cam`.
 pub fn for_env(env: &Env, cam: &Camera) -> Result<LtmH> {
     let mut cfg = LtmHConfig::new(pinhole(cam)?);
-    for id in body_ids(env, &GRIPPER_BODIES)? {
+    let ids = scene_ids(env)?;
+    for id in ids.gripper {
         cfg.gripper_ids.push(id).map_err(|_| anyhow::anyhow!("too many gripper bodies"))?;
     }
-    for id in body_ids(env, &STATIC_BODIES)? {
+    for id in ids.statics {
         cfg.static_ids.push(id).map_err(|_| anyhow::anyhow!("too many static bodies"))?;
     }
-    let [l, r] = body_ids(env, &FINGER_BODIES)?[..] else { anyhow::bail!("two finger bodies expected") };
-    cfg.finger_ids = Some([l, r]);
+    cfg.finger_ids = Some(ids.fingers);
     cfg.action_scale = crate::arm::ACTION_SCALE as f32;
     Ok(LtmH::new(cfg)?)
 }

@@ -41,6 +41,11 @@ pub struct Args {
     /// was. A log of another policy label or image size is refused.
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// Play the episodes through a policy server (`host serve`) at this address
+    /// (`ws://HOST:PORT`) instead of in process; the server's policy and models are used (its
+    /// report label and identity too), the local `--policy` / model flags are ignored.
+    #[arg(long)]
+    pub remote: Option<String>,
 }
 
 /// Runs `host eval`.
@@ -60,18 +65,32 @@ pub fn run(a: Args) -> Result<()> {
     let start = std::time::Instant::now();
     let played = std::sync::atomic::AtomicUsize::new(0);
     let count = || played.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let report = match a.policy.variant() {
-        None => {
+    let report = match (a.policy.variant(), &a.remote) {
+        (_, Some(url)) => {
+            let probe = crate::serve::client::Client::connect(url)?;
+            let meta = probe.metadata()?;
+            let text = |k: &str| meta.get(k).and_then(crate::serve::msgpack::Value::as_text).map(str::to_owned);
+            cfg.policy = text("label").context("server metadata without `label`")?;
+            cfg.identity = text("identity").context("server metadata without `identity`")?;
+            println!("remote {url}: {}", cfg.policy);
+            probe.close();
+            cfg.log = a.log.clone();
+            evaluate(&cfg, |_, c, s| {
+                count();
+                crate::serve::client::RemotePolicy::connect(url, c, s)
+            })?
+        }
+        (None, None) => {
             cfg.log = a.log.clone();
             evaluate(&cfg, |t, _, _| {
                 count();
                 Ok(Expert::new(t))
             })?
         }
-        Some(variant) => {
+        (Some(variant), None) => {
             let factory = Factory::new(variant, &a.ltm, a.size)?;
             println!("{}", factory.describe());
-            cfg.policy = label(&a, &factory);
+            cfg.policy = label(a.policy, &a.ltm, &factory);
             cfg.log = a.log.clone();
             cfg.identity = factory.identity();
             evaluate(&cfg, |t, c, s| {
@@ -103,15 +122,16 @@ pub fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
-/// The policy with its ablation settings, as the report names it.
-fn label(a: &Args, f: &Factory) -> String {
-    match a.policy.variant() {
-        Some(Variant::Sys1Only) => a.policy.name().to_owned(),
+/// The policy with its ablation settings, as the report names it (also `host serve`'s
+/// metadata, so a remote evaluation is labelled as the in-process one).
+pub fn label(policy: PolicyName, ltm: &LtmArgs, f: &Factory) -> String {
+    match policy.variant() {
+        Some(Variant::Sys1Only) => policy.name().to_owned(),
         _ => {
             // without a U-Net (oracle) the label still names the step count, 0
             let schedule = f.schedule().unwrap_or_else(|| format!("steps={}", f.steps()));
-            let (model, prev, k) = (&a.ltm.model.model, a.ltm.prev_flow, a.ltm.k);
-            format!("{} model={model} {schedule} prev-flow={prev:?} k={k}", a.policy).to_lowercase()
+            let (model, prev, k) = (&ltm.model.model, ltm.prev_flow, ltm.k);
+            format!("{policy} model={model} {schedule} prev-flow={prev:?} k={k}").to_lowercase()
         }
     }
 }

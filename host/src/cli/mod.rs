@@ -6,4 +6,5 @@ pub mod flow;
 pub mod forecast;
 pub mod label_video;
 pub mod run;
+pub mod serve;
 pub mod sim;

@@ -1,9 +1,10 @@
 //! Loads the models a policy needs and builds controllers on them.
 //!
 //! A controller owns its buffers (`Storage::Owned`), so it lives as long as whoever holds it
-//! and is freed with it. The [`Factory`] keeps finished controllers in a pool (one per episode
-//! running at the same time, at most [`POOL_MAX`]) so `host eval` loads each model once per
-//! worker thread, and sentence embeddings in a bounded cache ([`TEXT_CACHE`] sentences), so
+//! and is freed with it. The [`Factory`] loads each network file once and gives every
+//! controller a fork of it (tract plan and weights shared, state its own), keeps finished
+//! controllers in a pool (one per episode running at the same time, at most [`POOL_MAX`]),
+//! and sentence embeddings in a bounded cache ([`TEXT_CACHE`] sentences), so
 //! neither grows with the number of episodes or sentences served.
 
 use std::sync::Mutex;
@@ -121,6 +122,11 @@ pub struct AnyMapper {
 }
 
 impl AnyMapper {
+    /// Takes the duration of the last `act` (ms), if one ran since the last take.
+    pub fn take_ms(&mut self) -> Option<f64> {
+        self.last_ms.take()
+    }
+
     /// LTM-H, when it is the mapping and the episode has started.
     pub fn hand(&self) -> Option<&LtmH> {
         match &self.kind {
@@ -172,6 +178,16 @@ pub struct Factory {
     pool: Mutex<Vec<Ctl>>,
     texts: Mutex<TextCache>,
     encoder: Mutex<Option<ltm_text::TextEncoder>>,
+    /// The networks as loaded from their files, once; every controller runs a fork of them
+    /// (plan and weights shared, state its own).
+    loaded: Mutex<Loaded>,
+}
+
+/// The loaded networks of a factory (each `None` until first needed).
+#[derive(Debug, Default)]
+struct Loaded {
+    unet: Option<TractUnet>,
+    vit: Option<TractVit>,
 }
 
 impl Factory {
@@ -210,7 +226,33 @@ impl Factory {
             pool: Mutex::new(vec![]),
             texts: Mutex::new(TextCache::new(TEXT_CACHE)),
             encoder: Mutex::new(None),
+            loaded: Mutex::new(Loaded::default()),
         })
+    }
+
+    /// The controller policy.
+    pub fn variant(&self) -> Variant {
+        self.variant
+    }
+
+    /// The image shape the models take.
+    pub fn shape(&self) -> ImageShape {
+        self.shape
+    }
+
+    /// The controller options.
+    pub fn args(&self) -> &LtmArgs {
+        &self.args
+    }
+
+    /// Whether System 2 is the simulator's oracle (needs the simulator).
+    pub fn is_oracle(&self) -> bool {
+        self.oracle
+    }
+
+    /// The manifest entries of the networks in use (System 2, System 1).
+    pub fn models(&self) -> (Option<&ModelEntry>, Option<&ModelEntry>) {
+        (self.unet.as_ref(), self.vit.as_ref())
     }
 
     /// DDIM steps per forecast.
@@ -272,16 +314,49 @@ impl Factory {
         })
     }
 
-    /// A System 2 of its own, as every controller of this factory runs it (the U-Net loaded,
-    /// its buffers owned; `oracle`: fed by the caller before each call). `host eval-forecast`
-    /// calls it without a controller.
+    fn loaded(&self) -> Result<std::sync::MutexGuard<'_, Loaded>> {
+        self.loaded.lock().map_err(|_| anyhow::anyhow!("loaded models poisoned"))
+    }
+
+    /// A U-Net runner of its own: a fork of the one loaded from the file (loaded at the first
+    /// call).
+    fn unet(&self, u: &ModelEntry) -> Result<TractUnet> {
+        let mut l = self.loaded()?;
+        if l.unet.is_none() {
+            let opts = RunnerOptions { threads: self.args.model_threads };
+            l.unet = Some(
+                TractUnet::load_with(&u.path, self.shape, &opts)
+                    .with_context(|| format!("loading System 2 {}", u.path.display()))?,
+            );
+        }
+        let net = l.unet.as_ref().context("System 2 not loaded")?;
+        net.fork()
+            .map_err(|e| anyhow::anyhow!("System 2 {}: {e}: {}", u.path.display(), net.last_error().unwrap_or("")))
+    }
+
+    /// A ViT-T runner of its own, forked like [`Factory::unet`].
+    fn vit(&self, v: &ModelEntry) -> Result<TractVit> {
+        let mut l = self.loaded()?;
+        if l.vit.is_none() {
+            let opts = RunnerOptions { threads: self.args.model_threads };
+            l.vit = Some(
+                TractVit::load_with(&v.path, self.shape, &opts)
+                    .with_context(|| format!("loading System 1 {}", v.path.display()))?,
+            );
+        }
+        let net = l.vit.as_ref().context("System 1 not loaded")?;
+        net.fork()
+            .map_err(|e| anyhow::anyhow!("System 1 {}: {e}: {}", v.path.display(), net.last_error().unwrap_or("")))
+    }
+
+    /// A System 2 of its own, as every controller of this factory runs it (the U-Net loaded
+    /// once per factory and forked, its buffers owned; `oracle`: fed by the caller before each
+    /// call). `host eval-forecast` calls it without a controller.
     pub fn forecaster(&self) -> Result<AnyForecaster> {
         let shape = self.shape;
-        let opts = RunnerOptions { threads: self.args.model_threads };
         let kind = match &self.unet {
             Some(u) => {
-                let net = TractUnet::load_with(&u.path, shape, &opts)
-                    .with_context(|| format!("loading System 2 {}", u.path.display()))?;
+                let net = self.unet(u)?;
                 let ddim = u.ddim(self.schedule.steps, self.schedule.steps_offset)?;
                 System2Choice::Unet(Box::new(System2::new(net, ddim, System2Buffers::owned(shape))?))
             }
@@ -294,12 +369,10 @@ impl Factory {
     /// A new controller on freshly loaded models (the pool is not consulted).
     pub fn build(&self) -> Result<Ctl> {
         let shape = self.shape;
-        let opts = RunnerOptions { threads: self.args.model_threads };
         let sys2 = self.forecaster()?;
         let system1 = match &self.vit {
             Some(v) => {
-                let net = TractVit::load_with(&v.path, shape, &opts)
-                    .with_context(|| format!("loading System 1 {}", v.path.display()))?;
+                let net = self.vit(v)?;
                 System1Choice::Vit(LearnedSystem1::new(net, Storage::filled(f16::ZERO, config::vit_input_len(shape)))?)
             }
             None => System1Choice::Hand(None),
@@ -324,8 +397,8 @@ impl Factory {
         Ok(Controller::new(cfg, sys2, mapper, flow, &zero_text, bufs)?)
     }
 
-    /// A pooled controller, or a new one.
-    fn take(&self) -> Result<Ctl> {
+    /// A pooled controller, or a new one; hand it back with [`Factory::give_back`].
+    pub fn take(&self) -> Result<Ctl> {
         let popped = self.pool.lock().map_err(|_| anyhow::anyhow!("controller pool poisoned"))?.pop();
         match popped {
             Some(c) => Ok(c),
@@ -334,7 +407,7 @@ impl Factory {
     }
 
     /// Hands a controller back for the next episode (dropped when the pool is full).
-    pub(super) fn give_back(&self, ctl: Ctl) {
+    pub fn give_back(&self, ctl: Ctl) {
         if let Ok(mut pool) = self.pool.lock()
             && pool.len() < POOL_MAX
         {
