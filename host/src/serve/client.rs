@@ -59,10 +59,13 @@ impl Client {
         }
     }
 
-    /// Closes the connection.
+    /// Closes the connection and waits (up to 5 s) for the server's answer, by which time
+    /// its session is free.
     pub fn close(mut self) {
-        let _ = self.ws.close(None);
-        let _ = self.ws.flush();
+        let _ = self.ws.get_ref().set_read_timeout(Some(Duration::from_secs(5)));
+        if self.ws.close(None).is_ok() {
+            while self.ws.read().is_ok() {}
+        }
     }
 }
 

@@ -254,7 +254,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
     let replay = Replay { head, at: 0, inner: stream };
     let mut ws = tungstenite::accept_with_config(replay, Some(cfg)).map_err(|e| anyhow::anyhow!("handshake: {e}"))?;
     drop(handshake);
-    let Some(_slot) = Count::enter(shared, Counter::Sessions, limits.max_sessions) else {
+    let Some(slot) = Count::enter(shared, Counter::Sessions, limits.max_sessions) else {
         let n = limits.max_sessions;
         let msg = format!("server busy: all {n} sessions in use (--max-sessions {n}); try again later");
         let _ = ws.send(Message::text(msg.clone()));
@@ -264,7 +264,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
     };
     shared.served.fetch_add(1, Ordering::SeqCst);
     ws.send(Message::binary(shared.metadata.clone()))?;
-    let mut session = match Session::new(shared.factory.clone()) {
+    let session = match Session::new(shared.factory.clone()) {
         Ok(s) => s,
         Err(e) => {
             let _ = ws.send(Message::text(format!("server error: {e:#}")));
@@ -272,10 +272,13 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
             return Err(e);
         }
     };
-    serve(&mut ws, &mut session, limits)
+    serve(&mut ws, session, slot, limits)
 }
 
-fn serve<S: Read + Write>(ws: &mut WebSocket<S>, session: &mut Session, limits: Limits) -> Result<()> {
+/// Serves calls until the client closes; the session and its slot are freed before the
+/// close is answered, so a client that reconnects after its close finds the slot free.
+fn serve<S: Read + Write>(ws: &mut WebSocket<S>, session: Session, slot: Count, limits: Limits) -> Result<()> {
+    let mut session = session;
     loop {
         let msg = match ws.read() {
             Ok(m) => m,
@@ -310,7 +313,12 @@ fn serve<S: Read + Write>(ws: &mut WebSocket<S>, session: &mut Session, limits: 
                 Err(e) => Message::text(e.to_string()),
             },
             Message::Text(_) => Message::text("expected binary msgpack frames (openpi_client.msgpack_numpy), got text"),
-            Message::Close(_) => return Ok(()),
+            Message::Close(_) => {
+                drop(session);
+                drop(slot);
+                let _ = ws.flush(); // tungstenite queued the close reply
+                return Ok(());
+            }
             _ => continue, // ping / pong: tungstenite answers pings itself
         };
         ws.send(reply)?;
