@@ -8,6 +8,7 @@ cd "$(dirname "$0")/.."
 H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
+PLANAR="button-top,button-front,push,drawer-open,drawer-close,door-open,door-close,faucet-turn"
 # grid/ and val/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
 run() {
   local name=$1; shift; echo "== $name: $*"
@@ -37,6 +38,9 @@ declare -A E=(
   [val/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 50..54"
   [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
+  # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
+  [val/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 50..54"
+  [val/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 50..54"
   # the 25-seed grid (seeds 100..124: never in any training root); results/grid/, not in the default list
   [grid/expert]="--policy expert $ALL --seeds 100..125"
   [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
@@ -44,6 +48,8 @@ declare -A E=(
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
+  [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"
+  [grid/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"
   [grid/ltm-h_student_prev-zero]="--policy ltm-h --model student --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 100..125"

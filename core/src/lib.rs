@@ -33,6 +33,7 @@ pub mod ddim;
 pub mod error;
 pub mod flow;
 pub mod ltm_h;
+pub mod ltm_planar;
 pub mod model;
 pub mod motion;
 pub mod rigid;

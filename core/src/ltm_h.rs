@@ -218,6 +218,63 @@ pub struct FingerGap {
     pub then: f32,
 }
 
+/// How a hand-crafted mapping steers the hand to its subgoal over the forecast's horizon
+/// (LTM-H's and LTM-planar's [`ActionMapper::act`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Steer {
+    pub(crate) horizon: usize,
+    pub(crate) action_scale: f32,
+    pub(crate) gain: f32,
+    pub(crate) converge_m: f32,
+    pub(crate) stall_steps: usize,
+    pub(crate) stall_m: f32,
+}
+
+/// The hand's recent positions, for stall detection.
+pub(crate) type History = Deque<Vec3, { MAX_STALL_STEPS + 1 }>;
+
+impl Steer {
+    /// The action `j` steps after the plan: the remaining way spread over the remaining steps,
+    /// `gain · (subgoal − ee) / (action_scale · max(1, horizon − j))`, scaled down as a whole
+    /// when a component exceeds 1; a replan request when the subgoal is reached or the hand
+    /// stalled; a still hand for the first `settle_steps` (the gripper closing).
+    pub(crate) fn act(
+        &self,
+        history: &mut History,
+        subgoal: Vec3,
+        grip: f32,
+        settle_steps: usize,
+        ee: Vec3,
+        j: usize,
+    ) -> Act {
+        let rest = subgoal - ee;
+        if j < settle_steps {
+            history.clear();
+            return Act { action: [0.0, 0.0, 0.0, grip], replan: None };
+        }
+        if history.len() > self.stall_steps {
+            history.pop_front();
+        }
+        // the window holds at most stall_steps + 1 ≤ capacity entries
+        let _ = history.push_back(ee);
+        let steps_left = self.horizon.saturating_sub(j).max(1) as f32;
+        let mut a = rest * (self.gain / (self.action_scale * steps_left));
+        let peak = a.abs().max_element();
+        if peak > 1.0 {
+            a /= peak;
+        }
+        let replan = if rest.length() < self.converge_m {
+            Some(Replan::Converged)
+        } else if history.len() > self.stall_steps && history.front().is_some_and(|old| old.distance(ee) < self.stall_m)
+        {
+            Some(Replan::Stalled)
+        } else {
+            None
+        };
+        Act { action: [a.x, a.y, a.z, grip], replan }
+    }
+}
+
 /// The LTM-H action mapping. Holds its point buffers; allocates nothing.
 #[derive(Debug)]
 pub struct LtmH {
@@ -225,7 +282,7 @@ pub struct LtmH {
     points: HVec<Vec3, MAX_POINTS>,
     targets: HVec<Vec2, MAX_POINTS>,
     plan: Option<Plan>,
-    history: Deque<Vec3, { MAX_STALL_STEPS + 1 }>,
+    history: History,
     grip: f32,
 }
 
@@ -441,33 +498,17 @@ impl ActionMapper for LtmH {
         if !current.ee.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(Stage::Observation));
         }
-        let ee = Vec3::from_array(current.ee);
-        let rest = plan.subgoal - ee;
-        if j < plan.settle_steps {
-            self.history.clear();
-            return Ok(Act { action: [0.0, 0.0, 0.0, plan.grip], replan: None });
-        }
-        if self.history.len() > self.cfg.stall_steps {
-            self.history.pop_front();
-        }
-        // the window holds at most stall_steps + 1 ≤ capacity entries
-        let _ = self.history.push_back(ee);
-        let steps_left = self.cfg.horizon.saturating_sub(j).max(1) as f32;
-        let mut a = rest * (self.cfg.gain / (self.cfg.action_scale * steps_left));
-        let peak = a.abs().max_element();
-        if peak > 1.0 {
-            a /= peak;
-        }
-        let replan = if rest.length() < self.cfg.converge_m {
-            Some(Replan::Converged)
-        } else if self.history.len() > self.cfg.stall_steps
-            && self.history.front().is_some_and(|old| old.distance(ee) < self.cfg.stall_m)
-        {
-            Some(Replan::Stalled)
-        } else {
-            None
+        let c = &self.cfg;
+        let steer = Steer {
+            horizon: c.horizon,
+            action_scale: c.action_scale,
+            gain: c.gain,
+            converge_m: c.converge_m,
+            stall_steps: c.stall_steps,
+            stall_m: c.stall_m,
         };
-        Ok(Act { action: [a.x, a.y, a.z, plan.grip], replan })
+        let ee = Vec3::from_array(current.ee);
+        Ok(steer.act(&mut self.history, plan.subgoal, plan.grip, plan.settle_steps, ee, j))
     }
     fn reset(&mut self) {
         LtmH::reset(self);

@@ -87,9 +87,11 @@ fn actions(
 
 #[test]
 fn an_episode_through_the_server_is_the_in_process_episode() {
-    for (policy, task, seed, n) in
-        [(PolicyName::LtmH, Task::DrawerClose, 1, 60), (PolicyName::LtmS, Task::PickRed, 2, 25)]
-    {
+    for (policy, task, seed, n) in [
+        (PolicyName::LtmH, Task::DrawerClose, 1, 60),
+        (PolicyName::LtmS, Task::PickRed, 2, 25),
+        (PolicyName::LtmPlanar, Task::Push, 3, 40),
+    ] {
         let srv = serve(policy, "motion", 2, 16);
         let (local, lf, calls) = actions(policy, None, task, seed, n);
         let (remote, rf, rcalls) = actions(policy, Some(&srv.url), task, seed, n);

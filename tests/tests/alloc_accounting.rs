@@ -120,11 +120,13 @@ fn top_camera(shape: ImageShape) -> ltm_core::camera::Pinhole {
 
 #[test]
 fn controller_loop_allocates_nothing_after_init() {
+    use ltm_core::camera::Vec3;
     use ltm_core::control::{
         ActionMapper, Controller, ControllerBuffers, ControllerConfig, Observation, PrevMotion, Safety,
     };
     use ltm_core::flow::{DenseFlow, FlowConfig, scratch_len};
     use ltm_core::ltm_h::{LtmH, LtmHConfig};
+    use ltm_core::ltm_planar::{LtmPlanar, PlanarConfig};
 
     fn run<M: ActionMapper>(shape: ImageShape, mapper: M) -> (u64, u64, u64) {
         let (n_in, n_out) = System2Buffers::lens(shape);
@@ -194,5 +196,10 @@ fn controller_loop_allocates_nothing_after_init() {
         let (forecasts, n, bytes) = run(shape, LtmH::new(hcfg).unwrap());
         assert!(forecasts >= 4);
         assert_eq!((n, bytes), (0, 0), "{shape:?} LTM-H loop: {n} allocations ({bytes} bytes) in 40 steps");
+
+        let pcfg = PlanarConfig::new(top_camera(shape), Vec3::ZERO, Vec3::Z);
+        let (forecasts, n, bytes) = run(shape, LtmPlanar::new(pcfg).unwrap());
+        assert!(forecasts >= 4);
+        assert_eq!((n, bytes), (0, 0), "{shape:?} LTM-planar loop: {n} allocations ({bytes} bytes) in 40 steps");
     }
 }

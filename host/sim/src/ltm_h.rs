@@ -1,10 +1,12 @@
 //! LTM-H's configuration from the simulated scene: the camera's matrices and which bodies
-//! are the gripper, the static scene and the arm (everything else is an object).
+//! are the gripper, the static scene and the arm (everything else is an object); and
+//! LTM-planar's (the camera and the table plane).
 
 use crate::{Camera, Env};
 use anyhow::{Context, Result};
 use ltm_core::camera::Pinhole;
 use ltm_core::ltm_h::{LtmH, LtmHConfig};
+use ltm_core::ltm_planar::{LtmPlanar, PlanarConfig};
 
 /// Bodies that move with the fingertips (the end-effector site is between the fingers).
 pub const GRIPPER_BODIES: [&str; 3] = ["hand", "finger_left", "finger_right"];
@@ -47,6 +49,19 @@ pub fn pinhole(cam: &Camera) -> Result<Pinhole> {
         cam.pos.map(f),
         cam.rot.map(f),
     )?)
+}
+
+/// A point on the table's top surface (world, m; the table body's origin, its top at z = 0).
+pub const TABLE_POINT: [f32; 3] = [0.0, 0.4, 0.0];
+/// The table top's normal (world).
+pub const TABLE_NORMAL: [f32; 3] = [0.0, 0.0, 1.0];
+
+/// LTM-planar for the scene seen through `cam`: its calibration and the table plane, nothing
+/// else of the simulator.
+pub fn planar_for(cam: &Camera) -> Result<LtmPlanar> {
+    let mut cfg = PlanarConfig::new(pinhole(cam)?, TABLE_POINT.into(), TABLE_NORMAL.into());
+    cfg.action_scale = crate::arm::ACTION_SCALE as f32;
+    Ok(LtmPlanar::new(cfg)?)
 }
 
 /// LTM-H for this episode's scene seen through `cam`.

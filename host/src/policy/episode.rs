@@ -78,8 +78,12 @@ impl<'f> LtmPolicy<'f> {
         let shape = self.factory.shape;
         let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, shape.width, shape.height)?;
         let ctl = self.ctl.as_mut().context("policy already finished")?;
-        if self.factory.variant == Variant::LtmH {
-            ctl.system1_mut().kind = System1Choice::Hand(Some(ltm_sim::ltm_h::for_env(env, &cam)?));
+        match self.factory.variant {
+            Variant::LtmH => ctl.system1_mut().kind = System1Choice::Hand(Some(ltm_sim::ltm_h::for_env(env, &cam)?)),
+            Variant::LtmPlanar => {
+                ctl.system1_mut().kind = System1Choice::Planar(Some(ltm_sim::ltm_h::planar_for(&cam)?))
+            }
+            _ => {}
         }
         ctl.reset(self.seed.wrapping_mul(1000), &text)?;
         ctl.system2_mut().last_ms = None;
@@ -105,10 +109,12 @@ impl Policy for LtmPolicy<'_> {
             bail!("frame is {}x{}, the models take {}x{}", frame.width, frame.height, shape.width, shape.height);
         }
         let ee = env.ee();
+        // LTM-planar sees the frame and the hand's position only
+        let scene = self.factory.variant != Variant::LtmPlanar;
         let obs = Observation {
             rgb: &frame.rgb,
-            depth: Some(&frame.depth),
-            seg: Some(&frame.seg),
+            depth: scene.then_some(frame.depth.as_slice()),
+            seg: scene.then_some(frame.seg.as_slice()),
             ee: [ee[0] as f32, ee[1] as f32, ee[2] as f32],
         };
         let cam = self.cam.context("no camera")?;

@@ -21,6 +21,7 @@ use ltm_core::control::{
 use ltm_core::error::Slot;
 use ltm_core::flow::{self, DenseFlow, FlowConfig};
 use ltm_core::ltm_h::LtmH;
+use ltm_core::ltm_planar::LtmPlanar;
 use ltm_core::storage::Storage;
 use ltm_core::system1::LearnedSystem1;
 use ltm_core::system2::{System2, System2Buffers};
@@ -110,6 +111,8 @@ pub enum System1Choice {
     /// The hand-crafted mapping (LTM-H); it needs the episode's camera, so it is set when the
     /// episode starts (`None` before).
     Hand(Option<LtmH>),
+    /// The table-plane mapping (LTM-planar), set when the episode starts like LTM-H.
+    Planar(Option<LtmPlanar>),
 }
 
 /// System 1 behind the controller, timed.
@@ -131,7 +134,7 @@ impl AnyMapper {
     pub fn hand(&self) -> Option<&LtmH> {
         match &self.kind {
             System1Choice::Hand(h) => h.as_ref(),
-            System1Choice::Vit(_) => None,
+            _ => None,
         }
     }
 }
@@ -141,12 +144,15 @@ impl ActionMapper for AnyMapper {
         match &mut self.kind {
             System1Choice::Vit(v) => ActionMapper::plan(v, forecast, start),
             System1Choice::Hand(Some(h)) => h.plan(forecast, start),
-            System1Choice::Hand(None) => Err(Error::NotReady),
+            System1Choice::Planar(Some(p)) => p.plan(forecast, start),
+            System1Choice::Hand(None) | System1Choice::Planar(None) => Err(Error::NotReady),
         }
     }
     fn reset(&mut self) {
-        if let System1Choice::Hand(Some(h)) = &mut self.kind {
-            ActionMapper::reset(h);
+        match &mut self.kind {
+            System1Choice::Hand(Some(h)) => ActionMapper::reset(h),
+            System1Choice::Planar(Some(p)) => ActionMapper::reset(p),
+            _ => {}
         }
     }
     fn act(&mut self, forecast: &[f16], start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
@@ -154,7 +160,8 @@ impl ActionMapper for AnyMapper {
         let r = match &mut self.kind {
             System1Choice::Vit(v) => ActionMapper::act(v, forecast, start_rgb, current, j),
             System1Choice::Hand(Some(h)) => h.act(forecast, start_rgb, current, j),
-            System1Choice::Hand(None) => Err(Error::NotReady),
+            System1Choice::Planar(Some(p)) => p.act(forecast, start_rgb, current, j),
+            System1Choice::Hand(None) | System1Choice::Planar(None) => Err(Error::NotReady),
         };
         self.last_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
         r
@@ -204,7 +211,7 @@ impl Factory {
             _ => Some(manifest.system2(&m.model, size)?),
         };
         let vit = match variant {
-            Variant::LtmH => None,
+            Variant::LtmH | Variant::LtmPlanar => None,
             _ => Some(manifest.system1(size)?),
         };
         let schedule = match &unet {
@@ -296,6 +303,7 @@ impl Factory {
         };
         let v = match self.variant {
             Variant::LtmH => "LTM-H (depth + segmentation)".into(),
+            Variant::LtmPlanar => "LTM-planar (camera calibration + table plane)".into(),
             _ => self.vit.as_ref().map_or("none".into(), |v| v.file.clone()),
         };
         format!("System 2: {u}; System 1: {v}; prev motion: {:?}; k = {}", self.args.prev_flow, self.args.k)
@@ -375,6 +383,7 @@ impl Factory {
                 let net = self.vit(v)?;
                 System1Choice::Vit(LearnedSystem1::new(net, Storage::filled(f16::ZERO, config::vit_input_len(shape)))?)
             }
+            None if self.variant == Variant::LtmPlanar => System1Choice::Planar(None),
             None => System1Choice::Hand(None),
         };
         let flow = match self.args.prev_flow {
@@ -386,7 +395,7 @@ impl Factory {
         let cfg = ControllerConfig {
             replan_every: self.args.k,
             prev_motion: self.args.prev_flow.prev_motion(),
-            early_replan: self.variant == Variant::LtmH,
+            early_replan: self.variant.hand_crafted(),
             min_replan_gap: 2,
             seed: 0,
             safety: ltm_sim::arm::safety(),

@@ -30,6 +30,8 @@ pub enum PolicyName {
     LtmS,
     /// System 2 + the hand-crafted mapping (depth + segmentation).
     LtmH,
+    /// System 2 + the table-plane mapping (camera calibration + end-effector position only).
+    LtmPlanar,
     /// The ViT-T fed zero motion (no System 2).
     Sys1Only,
 }
@@ -41,6 +43,7 @@ impl PolicyName {
             PolicyName::Expert => "expert",
             PolicyName::LtmS => "ltm-s",
             PolicyName::LtmH => "ltm-h",
+            PolicyName::LtmPlanar => "ltm-planar",
             PolicyName::Sys1Only => "sys1-only",
         }
     }
@@ -51,6 +54,7 @@ impl PolicyName {
             PolicyName::Expert => None,
             PolicyName::LtmS => Some(Variant::LtmS),
             PolicyName::LtmH => Some(Variant::LtmH),
+            PolicyName::LtmPlanar => Some(Variant::LtmPlanar),
             PolicyName::Sys1Only => Some(Variant::Sys1Only),
         }
     }
@@ -69,8 +73,28 @@ pub enum Variant {
     LtmS,
     /// System 2 + the hand-crafted mapping.
     LtmH,
+    /// System 2 + the table-plane mapping.
+    LtmPlanar,
     /// The ViT-T fed zero motion (no System 2).
     Sys1Only,
+}
+
+impl Variant {
+    /// Whether System 1 is a hand-crafted mapping (LTM-H, LTM-planar), which asks for early
+    /// forecasts and needs the episode's camera.
+    pub fn hand_crafted(self) -> bool {
+        matches!(self, Variant::LtmH | Variant::LtmPlanar)
+    }
+
+    /// The `--policy` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::LtmS => "ltm-s",
+            Variant::LtmH => "ltm-h",
+            Variant::LtmPlanar => "ltm-planar",
+            Variant::Sys1Only => "sys1-only",
+        }
+    }
 }
 
 /// Where the previous motion of each forecast after the first comes from (`--prev-flow`).

@@ -75,7 +75,8 @@ pub struct RemotePolicy {
     client: Option<Client>,
     camera: &'static str,
     seed: u64,
-    hand: bool,
+    /// The server's policy (`ltm-h`, `ltm-planar`, …): what it needs sent.
+    policy: String,
     started: bool,
     stats: PolicyStats,
 }
@@ -92,8 +93,8 @@ impl RemotePolicy {
     /// Connects for one episode seen through `camera`.
     pub fn connect(url: &str, camera: &'static str, seed: u64) -> Result<Self> {
         let client = Client::connect(url)?;
-        let hand = client.metadata()?.get("policy").and_then(Value::as_text) == Some("ltm-h");
-        Ok(RemotePolicy { client: Some(client), camera, seed, hand, started: false, stats: PolicyStats::default() })
+        let policy = client.metadata()?.get("policy").and_then(Value::as_text).unwrap_or("").to_owned();
+        Ok(RemotePolicy { client: Some(client), camera, seed, policy, started: false, stats: PolicyStats::default() })
     }
 }
 
@@ -107,13 +108,16 @@ impl Policy for RemotePolicy {
         let first = !self.started;
         let mut e = Encoder::new();
         let ee = env.ee().map(|v| v as f32);
-        let n = 2 + usize::from(self.hand) * 2 + if first { 2 + usize::from(self.hand) * 5 } else { 0 };
+        let hand = self.policy == "ltm-h";
+        let calibrated = hand || self.policy == "ltm-planar";
+        let per_episode = 2 + if calibrated { 2 } else { 0 } + if hand { 3 } else { 0 };
+        let n = 2 + usize::from(hand) * 2 + if first { per_episode } else { 0 };
         e.map(n);
         e.str("image");
         wire::put_ndarray(&mut e, Dtype::U8, &[frame.height, frame.width, 3], &frame.rgb);
         e.str("ee_pos");
         wire::put_f32(&mut e, &[3], &ee);
-        if self.hand {
+        if hand {
             e.str("depth");
             wire::put_f32(&mut e, &[frame.height, frame.width], &frame.depth);
             e.str("segmentation");
@@ -122,7 +126,7 @@ impl Policy for RemotePolicy {
         if first {
             e.str("prompt").str(env.instruction());
             e.str("seed").int(i64::try_from(self.seed).context("seed")?);
-            if self.hand {
+            if calibrated {
                 let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, frame.width, frame.height)?;
                 let p = ltm_sim::ltm_h::pinhole(&cam)?;
                 let k = [p.fx, 0.0, p.cx, 0.0, p.fy, p.cy, 0.0, 0.0, 1.0];
@@ -135,11 +139,13 @@ impl Policy for RemotePolicy {
                     t[row * 4 + 3] = p.position[row];
                 }
                 t[15] = 1.0;
-                let ids = ltm_sim::ltm_h::scene_ids(env)?;
                 e.str("camera_K");
                 wire::put_f32(&mut e, &[3, 3], &k);
                 e.str("world_from_camera");
                 wire::put_f32(&mut e, &[4, 4], &t);
+            }
+            if hand {
+                let ids = ltm_sim::ltm_h::scene_ids(env)?;
                 e.str("gripper_ids");
                 wire::put_i32(&mut e, &[ids.gripper.len()], &ids.gripper);
                 e.str("static_ids");

@@ -23,15 +23,11 @@ use server::Limits;
 /// what it gets back. `label` and `identity` are what `host eval` writes in its report.
 pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
     let side = factory.shape().width;
-    let hand = factory.variant() == Variant::LtmH;
+    let variant = factory.variant();
     let mut e = Encoder::new();
     e.map(12);
     e.str("server").str(concat!("langtomo host ", env!("CARGO_PKG_VERSION")));
-    e.str("policy").str(match factory.variant() {
-        Variant::LtmH => "ltm-h",
-        Variant::LtmS => "ltm-s",
-        Variant::Sys1Only => "sys1-only",
-    });
+    e.str("policy").str(factory.variant().name());
     e.str("label").str(label);
     e.str("identity").str(&factory.identity());
     let (unet, vit) = factory.models();
@@ -49,13 +45,15 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
         "centre crop to the largest square, then resize to {side}x{side} (rgb: area average; depth, \
          segmentation: nearest); camera_K is for the full image and is moved and scaled with it"
     ));
-    let (episode, step): (Vec<&str>, Vec<&str>) = if hand {
-        (
+    let (episode, step): (Vec<&str>, Vec<&str>) = match variant {
+        Variant::LtmH => (
             [&["prompt"][..], &session::LTM_H_EPISODE_KEYS].concat(),
             [&session::STEP_KEYS[..], &session::LTM_H_STEP_KEYS].concat(),
-        )
-    } else {
-        (vec!["prompt"], session::STEP_KEYS.to_vec())
+        ),
+        Variant::LtmPlanar => {
+            ([&["prompt"][..], &session::LTM_PLANAR_EPISODE_KEYS].concat(), session::STEP_KEYS.to_vec())
+        }
+        _ => (vec!["prompt"], session::STEP_KEYS.to_vec()),
     };
     e.str("observation_keys").map(3);
     e.str("episode").array(episode.len());
@@ -66,8 +64,11 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
     for k in &step {
         e.str(k);
     }
-    let optional: &[&str] =
-        if hand { &["reset", "seed", "finger_ids", "return_motion"] } else { &["reset", "seed", "return_motion"] };
+    let optional: &[&str] = match variant {
+        Variant::LtmH => &["reset", "seed", "finger_ids", "return_motion"],
+        Variant::LtmPlanar => &["reset", "seed", "table_point", "table_normal", "return_motion"],
+        _ => &["reset", "seed", "return_motion"],
+    };
     e.str("optional").array(optional.len());
     for k in optional {
         e.str(k);

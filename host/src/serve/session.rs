@@ -14,6 +14,7 @@ use ltm_core::camera::{Mat3, Pinhole, Vec3};
 use ltm_core::config::{self, MOTION_RANGE};
 use ltm_core::control::Observation;
 use ltm_core::ltm_h::{LtmH, LtmHConfig};
+use ltm_core::ltm_planar::{LtmPlanar, PlanarConfig};
 
 use super::msgpack::{Encoder, Value};
 use super::wire::{self, Dtype, NdArray, WireError};
@@ -27,6 +28,9 @@ pub const STEP_KEYS: [&str; 2] = ["image", "ee_pos"];
 pub const LTM_H_EPISODE_KEYS: [&str; 4] = ["camera_K", "world_from_camera", "gripper_ids", "static_ids"];
 /// Per-step keys of LTM-H.
 pub const LTM_H_STEP_KEYS: [&str; 2] = ["depth", "segmentation"];
+/// Keys LTM-planar needs at the start of an episode (the table plane, `table_point` and
+/// `table_normal`, defaults to the simulator's: z = 0, normal +z).
+pub const LTM_PLANAR_EPISODE_KEYS: [&str; 2] = ["camera_K", "world_from_camera"];
 
 /// What an episode knows from its reset.
 #[derive(Debug)]
@@ -40,14 +44,22 @@ struct Episode {
     steps: u64,
 }
 
-/// LTM-H's description of the scene, in the source frame's terms.
+/// A hand-crafted System 1's description of the scene, in the source frame's terms.
 #[derive(Debug, Clone)]
 struct Scene {
     k: [f32; 9],
     world_from_camera: [f32; 16],
-    gripper_ids: Vec<i32>,
-    static_ids: Vec<i32>,
-    finger_ids: Option<[i32; 2]>,
+    /// LTM-H's body ids; LTM-planar has none.
+    ids: Option<SceneIds>,
+    /// LTM-planar's table plane (point, normal).
+    table: ([f32; 3], [f32; 3]),
+}
+
+#[derive(Debug, Clone)]
+struct SceneIds {
+    gripper: Vec<i32>,
+    statics: Vec<i32>,
+    fingers: Option<[i32; 2]>,
 }
 
 /// One connection: its controller and the episode it is in.
@@ -139,14 +151,14 @@ impl Session {
             return Err(bad("`prompt` is empty".into()));
         }
         let seed = wire::uint(msg, "seed")?.unwrap_or(0);
-        let scene = match self.factory.variant() {
-            Variant::LtmH => Some(scene(msg)?),
-            _ => None,
-        };
+        let variant = self.factory.variant();
+        let scene = if variant.hand_crafted() { Some(scene(msg, variant)?) } else { None };
         let text = self.factory.text(prompt).map_err(CallError::Internal)?;
         let ctl = self.ctl.as_mut().ok_or_else(|| CallError::Internal(anyhow::anyhow!("session closed")))?;
-        if let System1Choice::Hand(h) = &mut ctl.system1_mut().kind {
-            *h = None;
+        match &mut ctl.system1_mut().kind {
+            System1Choice::Hand(h) => *h = None,
+            System1Choice::Planar(p) => *p = None,
+            System1Choice::Vit(_) => {}
         }
         ctl.reset(seed.wrapping_mul(1000), &text).map_err(|e| CallError::Internal(anyhow::anyhow!("{e}")))?;
         ctl.system2_mut().take_ms();
@@ -213,18 +225,32 @@ impl Session {
         }
         let ctl = self.ctl.as_mut().ok_or_else(|| CallError::Internal(anyhow::anyhow!("session closed")))?;
         if ep.geometry.is_none() {
+            let scale = ltm_sim::arm::ACTION_SCALE as f32;
             if let Some(sc) = &ep.scene {
-                let mut cfg = LtmHConfig::new(g.camera(&sc.pinhole(w, h)?));
-                for id in &sc.gripper_ids {
-                    cfg.gripper_ids.push(*id).map_err(|_| bad("`gripper_ids`: too many ids".into()))?;
+                let camera = g.camera(&sc.pinhole(w, h)?);
+                match &sc.ids {
+                    Some(ids) => {
+                        let mut cfg = LtmHConfig::new(camera);
+                        for id in &ids.gripper {
+                            cfg.gripper_ids.push(*id).map_err(|_| bad("`gripper_ids`: too many ids".into()))?;
+                        }
+                        for id in &ids.statics {
+                            cfg.static_ids.push(*id).map_err(|_| bad("`static_ids`: too many ids".into()))?;
+                        }
+                        cfg.finger_ids = ids.fingers;
+                        cfg.action_scale = scale;
+                        let lh = LtmH::new(cfg).map_err(|e| bad(format!("LTM-H refuses the scene: {e}")))?;
+                        ctl.system1_mut().kind = System1Choice::Hand(Some(lh));
+                    }
+                    None => {
+                        let (point, normal) = sc.table;
+                        let mut cfg = PlanarConfig::new(camera, point.into(), normal.into());
+                        cfg.action_scale = scale;
+                        let lp = LtmPlanar::new(cfg)
+                            .map_err(|e| bad(format!("LTM-planar refuses the calibration or table plane: {e}")))?;
+                        ctl.system1_mut().kind = System1Choice::Planar(Some(lp));
+                    }
                 }
-                for id in &sc.static_ids {
-                    cfg.static_ids.push(*id).map_err(|_| bad("`static_ids`: too many ids".into()))?;
-                }
-                cfg.finger_ids = sc.finger_ids;
-                cfg.action_scale = ltm_sim::arm::ACTION_SCALE as f32;
-                let lh = LtmH::new(cfg).map_err(|e| bad(format!("LTM-H refuses the scene: {e}")))?;
-                ctl.system1_mut().kind = System1Choice::Hand(Some(lh));
             }
             ep.geometry = Some(g);
         }
@@ -274,18 +300,28 @@ fn opt_f64(e: &mut Encoder, v: Option<f64>) {
     };
 }
 
-fn scene(msg: &Value<'_>) -> Result<Scene, CallError> {
+fn scene(msg: &Value<'_>, variant: Variant) -> Result<Scene, CallError> {
+    let (name, keys): (&str, &[&str]) = match variant {
+        Variant::LtmH => ("LTM-H", &LTM_H_EPISODE_KEYS),
+        _ => ("LTM-planar", &LTM_PLANAR_EPISODE_KEYS),
+    };
     let missing: Vec<&str> =
-        LTM_H_EPISODE_KEYS.iter().copied().filter(|k| msg.get(k).is_none_or(|v| matches!(v, Value::Nil))).collect();
+        keys.iter().copied().filter(|k| msg.get(k).is_none_or(|v| matches!(v, Value::Nil))).collect();
     if !missing.is_empty() {
+        let list = |ks: &[&str]| ks.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ");
         return Err(bad(format!(
-            "LTM-H needs {} at the start of an episode; missing: {}",
-            LTM_H_EPISODE_KEYS.map(|k| format!("`{k}`")).join(", "),
-            missing.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+            "{name} needs {} at the start of an episode; missing: {}",
+            list(keys),
+            list(&missing)
         )));
     }
     let k = wire::fixed::<9>(msg, "camera_K")?.unwrap_or_default();
     let world_from_camera = wire::fixed::<16>(msg, "world_from_camera")?.unwrap_or([0.0; 16]);
+    if variant != Variant::LtmH {
+        let point = wire::fixed::<3>(msg, "table_point")?.unwrap_or(ltm_sim::ltm_h::TABLE_POINT);
+        let normal = wire::fixed::<3>(msg, "table_normal")?.unwrap_or(ltm_sim::ltm_h::TABLE_NORMAL);
+        return Ok(Scene { k, world_from_camera, ids: None, table: (point, normal) });
+    }
     let gripper_ids = wire::ids(msg, "gripper_ids")?.unwrap_or_default();
     let static_ids = wire::ids(msg, "static_ids")?.unwrap_or_default();
     let finger_ids = match wire::ids(msg, "finger_ids")? {
@@ -298,7 +334,8 @@ fn scene(msg: &Value<'_>) -> Result<Scene, CallError> {
     if gripper_ids.is_empty() {
         return Err(bad("`gripper_ids` is empty: LTM-H fits the gripper's motion from its pixels".into()));
     }
-    Ok(Scene { k, world_from_camera, gripper_ids, static_ids, finger_ids })
+    let ids = SceneIds { gripper: gripper_ids, statics: static_ids, fingers: finger_ids };
+    Ok(Scene { k, world_from_camera, ids: Some(ids), table: ([0.0; 3], [0.0, 0.0, 1.0]) })
 }
 
 impl Scene {

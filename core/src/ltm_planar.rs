@@ -1,0 +1,473 @@
+//! LTM-planar: the hand-crafted System 1 for a real table top (paper appendix "Real World
+//! Environments", after LLaRA): no depth, no segmentation, only the camera frame, a camera
+//! calibration (intrinsics and pose) with the table plane, and the end effector's position.
+//!
+//! At each forecast ([`ActionMapper::plan`]):
+//! 1. **Where the gripper is seen.** The end effector is projected into the image; the
+//!    gripper's pixels are those within `gripper_radius_m` of it (the radius projected at the
+//!    end effector's depth, clamped to `1..=max_radius_px` pixels).
+//! 2. **Where it goes.** The gripper's forecast motion is the median of the decoded motion
+//!    over those of its pixels that move (at least `min_motion_px`; the end effector sits
+//!    between the fingertips, so most pixels around it see the still background), when at
+//!    least `min_moving_pixels` do, else zero. Its end
+//!    point in the image is back-projected along its camera ray onto the plane through the
+//!    end effector parallel to the table (the single-plane assumption): that point is the
+//!    subgoal. A motion below `min_motion_px`, a ray parallel to the plane or a subgoal behind
+//!    the camera hold the hand; a subgoal further than `max_step_m` is pulled in to that
+//!    distance. The hand therefore moves in its own horizontal plane: height changes are not
+//!    observable from one image without depth, which is the price of the assumption.
+//! 3. **Grip.** Without segmentation the fingers cannot be told apart, so the grip follows what
+//!    is under the gripper: the ring of pixels from the gripper's radius out to
+//!    `carry_radius_m`. When the ring's median motion (over its moving pixels) goes with the
+//!    gripper's (both above
+//!    `min_motion_px`, cosine ≥ `carry_cos`, lengths within a factor 2) something around the
+//!    hand moves with it and the gripper closes (`+1`), otherwise it opens (`−1`). Right after
+//!    a close the hand waits `grip_settle_steps` steps.
+//!
+//! At every step the hand is steered to the subgoal exactly as LTM-H steers it.
+//! Storage is fixed (two buffers of [`MAX_DISC`] values); nothing allocates.
+
+use glam::{Vec2, Vec3};
+use half::f16;
+use heapless::Vec as HVec;
+
+use crate::camera::Pinhole;
+use crate::config::{self, DEFAULT_REPLAN_EVERY};
+use crate::control::{Act, ActionMapper, Observation};
+use crate::error::{Error, Slot, Stage, check_len};
+use crate::ltm_h::{History, MAX_STALL_STEPS, Steer};
+use crate::motion;
+use crate::scalar::all_finite;
+
+/// Largest gripper radius in pixels.
+pub const MAX_RADIUS_PX: f32 = 8.0;
+
+/// Most pixels read per region (a disc or ring of radius up to 2 · [`MAX_RADIUS_PX`]).
+pub const MAX_DISC: usize = 1089;
+
+/// How the gripper's image motion becomes a 3D displacement (one image vector, three unknowns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lift {
+    /// Onto the plane through the hand parallel to the table: the hand keeps its height.
+    Horizontal,
+    /// The smallest displacement whose (linearised) image motion is the forecast one: height
+    /// changes where the camera sees them, split with the horizontal where it is ambiguous.
+    MinNorm,
+}
+
+/// The table-top calibration and tuning of LTM-planar.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarConfig {
+    /// The camera as the model sees it (the profile's size; see the host's frame geometry).
+    pub camera: Pinhole,
+    /// The table plane's normal (world, unit length, pointing up from the table).
+    pub plane_normal: Vec3,
+    /// A point on the table plane (world, m).
+    pub plane_point: Vec3,
+    /// Radius around the end effector whose pixels are the gripper's (m).
+    pub gripper_radius_m: f32,
+    /// Largest gripper radius in pixels (≤ [`MAX_RADIUS_PX`]).
+    pub max_radius_px: f32,
+    /// Outer radius of the ring "under the gripper" that decides the grip (m).
+    pub carry_radius_m: f32,
+    /// Least cosine between the ring's and the gripper's motion for a carry.
+    pub carry_cos: f32,
+    /// Forecast motion (px) below which a pixel, or the gripper, counts as still.
+    pub min_motion_px: f32,
+    /// Fewest moving pixels that make a region's motion (else it is still).
+    pub min_moving_pixels: usize,
+    /// Furthest subgoal from the end effector (m).
+    pub max_step_m: f32,
+    /// How the image motion is lifted to 3D.
+    pub lift: Lift,
+    /// Steps the forecast spans (k).
+    pub horizon: usize,
+    /// Metres the position target moves per unit of action per step.
+    pub action_scale: f32,
+    /// Fraction of the remaining way asked for per remaining step.
+    pub gain: f32,
+    /// Subgoal reached within this distance (m): ask for a new forecast.
+    pub converge_m: f32,
+    /// Stall window (steps, 1..=[`MAX_STALL_STEPS`]).
+    pub stall_steps: usize,
+    /// The hand moved less than this over the stall window (m): ask for a new forecast.
+    pub stall_m: f32,
+    /// Steps the hand holds still after the gripper closes.
+    pub grip_settle_steps: usize,
+}
+
+impl PlanarConfig {
+    /// Defaults for `camera` and the table plane through `plane_point` with normal `plane_normal`.
+    pub fn new(camera: Pinhole, plane_point: Vec3, plane_normal: Vec3) -> Self {
+        PlanarConfig {
+            camera,
+            plane_normal,
+            plane_point,
+            gripper_radius_m: 0.04,
+            max_radius_px: 6.0,
+            carry_radius_m: 0.08,
+            carry_cos: 0.9,
+            min_motion_px: 0.25,
+            min_moving_pixels: 3,
+            max_step_m: 0.3,
+            lift: Lift::MinNorm,
+            horizon: DEFAULT_REPLAN_EVERY,
+            action_scale: 0.01,
+            gain: 1.0,
+            converge_m: 0.004,
+            stall_steps: 4,
+            stall_m: 0.001,
+            grip_settle_steps: 3,
+        }
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.camera.validate()?;
+        config::validate_shape(self.camera.shape())?;
+        let n = self.plane_normal;
+        if !n.is_finite() || (n.length() - 1.0).abs() > 1e-3 || !self.plane_point.is_finite() {
+            return Err(Error::Config("ltm_planar: plane_normal must be a unit vector, plane_point finite"));
+        }
+        if !(1.0..=MAX_RADIUS_PX).contains(&self.max_radius_px) {
+            return Err(Error::Config("ltm_planar: max_radius_px must be in 1..=MAX_RADIUS_PX"));
+        }
+        if self.horizon == 0 || !(1..=MAX_STALL_STEPS).contains(&self.stall_steps) || self.min_moving_pixels == 0 {
+            return Err(Error::Config(
+                "ltm_planar: horizon ≥ 1, stall_steps in 1..=MAX_STALL_STEPS, min_moving_pixels ≥ 1",
+            ));
+        }
+        let positive = [self.gripper_radius_m, self.action_scale, self.gain, self.converge_m, self.max_step_m];
+        let non_negative = [self.min_motion_px, self.stall_m];
+        let ok = positive.iter().all(|v| v.is_finite() && *v > 0.0)
+            && non_negative.iter().all(|v| v.is_finite() && *v >= 0.0)
+            && self.carry_radius_m.is_finite()
+            && self.carry_radius_m >= self.gripper_radius_m
+            && (-1.0..=1.0).contains(&self.carry_cos);
+        if !ok {
+            return Err(Error::Config(
+                "ltm_planar: gripper_radius_m, action_scale, gain, converge_m, max_step_m > 0; min_motion_px, \
+                 stall_m ≥ 0; carry_radius_m ≥ gripper_radius_m; carry_cos in [-1, 1]",
+            ));
+        }
+        Ok(())
+    }
+
+    fn steer(&self) -> Steer {
+        Steer {
+            horizon: self.horizon,
+            action_scale: self.action_scale,
+            gain: self.gain,
+            converge_m: self.converge_m,
+            stall_steps: self.stall_steps,
+            stall_m: self.stall_m,
+        }
+    }
+}
+
+/// What [`ActionMapper::plan`] decided for the current forecast.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarPlan {
+    /// End-effector target (world, m).
+    pub subgoal: Vec3,
+    /// Gripper command: +1 close, −1 open.
+    pub grip: f32,
+    /// The end effector's pixel, when it is in view.
+    pub ee_px: Option<Vec2>,
+    /// The gripper's forecast motion (median over its pixels, px).
+    pub motion_px: Vec2,
+    /// The ring's forecast motion (px).
+    pub ring_px: Vec2,
+    /// Gripper radius used (px).
+    pub radius_px: f32,
+    /// Steps (from `j = 0`) the hand holds still for the gripper to close.
+    pub settle_steps: usize,
+}
+
+/// The LTM-planar action mapping. Allocates nothing.
+#[derive(Debug)]
+pub struct LtmPlanar {
+    cfg: PlanarConfig,
+    xs: HVec<f32, MAX_DISC>,
+    ys: HVec<f32, MAX_DISC>,
+    plan: Option<PlanarPlan>,
+    history: History,
+    grip: f32,
+}
+
+impl LtmPlanar {
+    /// A mapping for `cfg` (validated).
+    pub fn new(cfg: PlanarConfig) -> Result<Self, Error> {
+        cfg.validate()?;
+        Ok(LtmPlanar { cfg, xs: HVec::new(), ys: HVec::new(), plan: None, history: History::new(), grip: -1.0 })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &PlanarConfig {
+        &self.cfg
+    }
+
+    /// The plan of the last forecast.
+    pub fn last_plan(&self) -> Option<&PlanarPlan> {
+        self.plan.as_ref()
+    }
+
+    /// Median forecast motion (px) over the moving pixels (at least `min_motion_px`) whose
+    /// centre lies at a distance in `(r0, r1]` from `c`; `None` when fewer than
+    /// `min_moving_pixels` move.
+    fn median_motion(&mut self, forecast: &[f16], c: Vec2, r0: f32, r1: f32) -> Option<Vec2> {
+        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
+        let n = w * h;
+        self.xs.clear();
+        self.ys.clear();
+        let (lo_x, hi_x) = ((c.x - r1).floor().max(0.0) as usize, ((c.x + r1).ceil().max(0.0) as usize).min(w));
+        let (lo_y, hi_y) = ((c.y - r1).floor().max(0.0) as usize, ((c.y + r1).ceil().max(0.0) as usize).min(h));
+        for row in lo_y..hi_y {
+            for col in lo_x..hi_x {
+                let d = Vec2::new(col as f32 + 0.5, row as f32 + 0.5).distance(c);
+                if d <= r0 || d > r1 {
+                    continue;
+                }
+                let p = row * w + col;
+                let (du, dv) = (motion::decode(forecast[p].to_f32(), w), motion::decode(forecast[n + p].to_f32(), h));
+                if du * du + dv * dv < self.cfg.min_motion_px * self.cfg.min_motion_px {
+                    continue;
+                }
+                // a ring of radius 2·MAX_RADIUS_PX fits MAX_DISC
+                if self.xs.push(du).is_err() || self.ys.push(dv).is_err() {
+                    break;
+                }
+            }
+        }
+        if self.xs.len() < self.cfg.min_moving_pixels {
+            return None;
+        }
+        Some(Vec2::new(median(&mut self.xs)?, median(&mut self.ys)?))
+    }
+}
+
+fn median(v: &mut [f32]) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_unstable_by(f32::total_cmp);
+    let m = v.len() / 2;
+    Some(if v.len() % 2 == 1 { v[m] } else { 0.5 * (v[m - 1] + v[m]) })
+}
+
+impl ActionMapper for LtmPlanar {
+    fn plan(&mut self, forecast: &[f16], start: &Observation<'_>) -> Result<(), Error> {
+        let cam = self.cfg.camera;
+        check_len(Slot::Forecast, config::flow_len(cam.shape()), forecast.len())?;
+        start.validate(cam.shape())?;
+        if !all_finite(forecast) {
+            return Err(Error::NonFinite(Stage::Input));
+        }
+        let ee = Vec3::from_array(start.ee);
+        let hold = PlanarPlan {
+            subgoal: ee,
+            grip: self.grip,
+            ee_px: None,
+            motion_px: Vec2::ZERO,
+            ring_px: Vec2::ZERO,
+            radius_px: 0.0,
+            settle_steps: 0,
+        };
+        let (px, depth) = match cam.project(ee) {
+            Some((px, d)) if px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f32 && px.y < cam.height as f32 => {
+                (px, d)
+            }
+            // the hand is out of view: hold it where it is
+            _ => {
+                self.history.clear();
+                self.plan = Some(hold);
+                return Ok(());
+            }
+        };
+        let radius = (cam.fx * self.cfg.gripper_radius_m / depth).clamp(1.0, self.cfg.max_radius_px);
+        let ring_out = (cam.fx * self.cfg.carry_radius_m / depth).clamp(radius + 1.0, 2.0 * MAX_RADIUS_PX);
+        let m = self.median_motion(forecast, px, -1.0, radius).unwrap_or(Vec2::ZERO);
+        let ring = self.median_motion(forecast, px, radius, ring_out).unwrap_or(Vec2::ZERO);
+        let min = self.cfg.min_motion_px;
+        let moving = m.length() >= min;
+
+        // the end point's ray onto the plane through the hand, parallel to the table
+        let subgoal = if moving && self.cfg.lift == Lift::MinNorm {
+            let xc = cam.to_cv(ee);
+            let z = xc.z;
+            // image motion per world displacement at the hand: [fx/z, 0, −fx x/z²; 0, fy/z, −fy y/z²] · R⁻¹
+            let r = cam.world_from_cv;
+            let ju = r * Vec3::new(cam.fx / z, 0.0, -cam.fx * xc.x / (z * z));
+            let jv = r * Vec3::new(0.0, cam.fy / z, -cam.fy * xc.y / (z * z));
+            // D = Jᵀ (J Jᵀ)⁻¹ m
+            let (a, b, c) = (ju.dot(ju), ju.dot(jv), jv.dot(jv));
+            let det = a * c - b * b;
+            if det.abs() > 1e-9 {
+                let (l1, l2) = ((c * m.x - b * m.y) / det, (a * m.y - b * m.x) / det);
+                let step = ju * l1 + jv * l2;
+                let len = step.length();
+                ee + if len > self.cfg.max_step_m { step * (self.cfg.max_step_m / len) } else { step }
+            } else {
+                ee
+            }
+        } else if moving {
+            let q = px + m;
+            let dir = cam.world_from_cv * Vec3::new((q.x - cam.cx) / cam.fx, (q.y - cam.cy) / cam.fy, 1.0);
+            let n = self.cfg.plane_normal;
+            let across = n.dot(dir);
+            let t = if across.abs() > 1e-6 { n.dot(ee - cam.position) / across } else { -1.0 };
+            if t > 0.0 {
+                let step = cam.position + dir * t - ee;
+                let len = step.length();
+                ee + if len > self.cfg.max_step_m { step * (self.cfg.max_step_m / len) } else { step }
+            } else {
+                ee
+            }
+        } else {
+            ee
+        };
+        let carried = moving
+            && ring.length() >= min
+            && m.dot(ring) >= self.cfg.carry_cos * m.length() * ring.length()
+            && (0.5..=2.0).contains(&(ring.length() / m.length()));
+        let grip = if carried { 1.0 } else { -1.0 };
+        let settle_steps = if grip > 0.0 && self.grip < 0.0 { self.cfg.grip_settle_steps } else { 0 };
+        self.grip = grip;
+        self.history.clear();
+        self.plan = Some(PlanarPlan {
+            subgoal,
+            grip,
+            ee_px: Some(px),
+            motion_px: m,
+            ring_px: ring,
+            radius_px: radius,
+            settle_steps,
+        });
+        Ok(())
+    }
+
+    fn act(&mut self, _forecast: &[f16], _start_rgb: &[u8], current: &Observation<'_>, j: usize) -> Result<Act, Error> {
+        let Some(plan) = self.plan else {
+            return Err(Error::NotReady);
+        };
+        if !current.ee.iter().all(|v| v.is_finite()) {
+            return Err(Error::NonFinite(Stage::Observation));
+        }
+        let ee = Vec3::from_array(current.ee);
+        Ok(self.cfg.steer().act(&mut self.history, plan.subgoal, plan.grip, plan.settle_steps, ee, j))
+    }
+
+    fn reset(&mut self) {
+        self.plan = None;
+        self.history.clear();
+        self.grip = -1.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Mat3;
+
+    const S: usize = 64;
+
+    /// A camera 0.8 m above the origin looking straight down (image x = world x, image y =
+    /// world −y), 64 px, f = 64.
+    fn down() -> Pinhole {
+        Pinhole {
+            fx: 64.0,
+            fy: 64.0,
+            cx: 32.0,
+            cy: 32.0,
+            width: S,
+            height: S,
+            world_from_cv: Mat3::from_cols(Vec3::X, -Vec3::Y, -Vec3::Z),
+            position: Vec3::new(0.0, 0.0, 0.8),
+        }
+    }
+
+    fn mapper() -> LtmPlanar {
+        LtmPlanar::new(PlanarConfig::new(down(), Vec3::ZERO, Vec3::Z)).unwrap()
+    }
+
+    /// A forecast with motion `inner` (px) within `r` px of `c` and `outer` elsewhere.
+    fn field(c: Vec2, r: f32, inner: Vec2, outer: Vec2) -> [f16; 2 * S * S] {
+        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
+        let mut f = [f16::ZERO; 2 * S * S];
+        for p in 0..S * S {
+            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
+            let m = if at.distance(c) <= r { inner } else { outer };
+            f[p] = enc(m.x);
+            f[S * S + p] = enc(m.y);
+        }
+        f
+    }
+
+    fn obs(rgb: &[u8], ee: Vec3) -> Observation<'_> {
+        Observation { rgb, depth: None, seg: None, ee: ee.to_array() }
+    }
+
+    #[test]
+    fn the_gripper_motion_lands_on_the_plane_through_the_hand() {
+        let mut m = mapper();
+        let rgb = [0u8; S * S * 3];
+        // hand 0.4 m above the table at the image centre: 1 px there is 0.4/64 m
+        let ee = Vec3::new(0.0, 0.0, 0.4);
+        let f = field(Vec2::new(32.0, 32.0), 3.0, Vec2::new(4.0, -2.0), Vec2::ZERO);
+        m.plan(&f, &obs(&rgb, ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        let want = ee + Vec3::new(4.0 * 0.4 / 64.0, 2.0 * 0.4 / 64.0, 0.0);
+        assert!((p.subgoal - want).length() < 1e-4, "{p:?}");
+        assert_eq!(p.grip, -1.0, "the background stands still: open");
+        // at the centre of a straight-down view the smallest displacement is the same
+        let mut cfg = *m.config();
+        cfg.lift = Lift::MinNorm;
+        let mut mn = LtmPlanar::new(cfg).unwrap();
+        mn.plan(&f, &obs(&rgb, ee)).unwrap();
+        assert!((mn.last_plan().unwrap().subgoal - want).length() < 1e-4, "{:?}", mn.last_plan());
+        // steered there like LTM-H: first step a tenth of the way, toward +x and +y
+        let a = m.act(&f, &rgb, &obs(&rgb, ee), 0).unwrap();
+        assert!(a.action[0] > 0.0 && a.action[1] > 0.0 && a.action[2].abs() < 1e-6, "{a:?}");
+    }
+
+    #[test]
+    fn what_moves_with_the_hand_closes_the_gripper_and_stillness_holds() {
+        let mut m = mapper();
+        let rgb = [0u8; S * S * 3];
+        let ee = Vec3::new(0.05, -0.05, 0.3);
+        let (px, _) = down().project(ee).unwrap();
+        // the whole neighbourhood moves with the hand: carried
+        let f = field(px, 12.0, Vec2::new(3.0, 1.0), Vec2::ZERO);
+        m.plan(&f, &obs(&rgb, ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!((p.grip, p.settle_steps), (1.0, 3));
+        assert_eq!(m.act(&f, &rgb, &obs(&rgb, ee), 0).unwrap().action, [0.0, 0.0, 0.0, 1.0]);
+        // no motion: the subgoal is the hand itself, and a replan is asked for
+        let still = field(px, 3.0, Vec2::ZERO, Vec2::ZERO);
+        m.plan(&still, &obs(&rgb, ee)).unwrap();
+        assert_eq!(m.last_plan().unwrap().subgoal, ee);
+        assert!(m.act(&still, &rgb, &obs(&rgb, ee), 0).unwrap().replan.is_some());
+        // out of view: hold
+        let far = Vec3::new(3.0, 0.0, 0.3);
+        m.plan(&still, &obs(&rgb, far)).unwrap();
+        assert_eq!(m.last_plan().unwrap().ee_px, None);
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_panic() {
+        let mut m = mapper();
+        let rgb = [0u8; S * S * 3];
+        let f = [f16::from_f32(0.5); 2 * S * S];
+        assert!(matches!(m.act(&f, &rgb, &obs(&rgb, Vec3::ZERO), 0), Err(Error::NotReady)));
+        assert!(matches!(m.plan(&f[..10], &obs(&rgb, Vec3::ZERO)), Err(Error::Length { .. })));
+        let mut nan = f;
+        nan[7] = f16::NAN;
+        assert!(matches!(m.plan(&nan, &obs(&rgb, Vec3::ZERO)), Err(Error::NonFinite(_))));
+        assert!(m.plan(&f, &obs(&rgb, Vec3::new(f32::NAN, 0.0, 0.0))).is_err());
+        let mut cfg = PlanarConfig::new(down(), Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0));
+        assert!(LtmPlanar::new(cfg).is_err());
+        cfg.plane_normal = Vec3::Z;
+        cfg.max_radius_px = 20.0;
+        assert!(LtmPlanar::new(cfg).is_err());
+    }
+}
