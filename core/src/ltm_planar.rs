@@ -220,8 +220,10 @@ impl LtmPlanar {
         let n = w * h;
         self.xs.clear();
         self.ys.clear();
-        let (lo_x, hi_x) = ((c.x - r1).floor().max(0.0) as usize, ((c.x + r1).ceil().max(0.0) as usize).min(w));
-        let (lo_y, hi_y) = ((c.y - r1).floor().max(0.0) as usize, ((c.y + r1).ceil().max(0.0) as usize).min(h));
+        let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
+        let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
+        let (lo_x, hi_x) = (lo(c.x - r1), hi(c.x + r1, w));
+        let (lo_y, hi_y) = (lo(c.y - r1), hi(c.y + r1, h));
         for row in lo_y..hi_y {
             for col in lo_x..hi_x {
                 let d = Vec2::new(col as f32 + 0.5, row as f32 + 0.5).distance(c);

@@ -146,6 +146,10 @@ pub struct Coproc {
     pub answered: u32,
     pub swallowed: u32,
     pub errors: u32,
+    /// Keep what it does in `events` (`--record-canned`).
+    pub record: bool,
+    /// Requests taken and answers delivered since the caller last cleared it.
+    pub events: Vec<crate::record::Event>,
 }
 
 impl Coproc {
@@ -163,6 +167,8 @@ impl Coproc {
             answered: 0,
             swallowed: 0,
             errors: 0,
+            record: false,
+            events: Vec::new(),
         })
     }
 
@@ -185,6 +191,9 @@ impl Coproc {
                 }
                 let crc = crc_f16(self.out);
                 fw.link_mut().respond(seq, self.out, crc);
+                if self.record {
+                    self.events.push(crate::record::Event::Answer { seq, crc, payload: self.out.to_vec() });
+                }
                 self.answered += 1;
             }
         }
@@ -192,6 +201,9 @@ impl Coproc {
             return;
         }
         let Some(req) = fw.link_mut().take_request() else { return };
+        if self.record {
+            self.events.push(crate::record::Event::Take);
+        }
         if silent {
             self.swallowed += 1;
             return;

@@ -9,6 +9,8 @@
 //! - [`link`]: the co-processor protocol and the controller's [`link::LinkForecaster`].
 //! - [`fault`]: fault kinds, the response table, counters and seeded injection schedules.
 //! - [`firmware`]: the control task (one tick of the fixed-rate loop).
+//! - [`canned`]: a recorded episode the control task replays on any target, checking its
+//!   commands against the recording (the Cortex-M7 image runs it).
 //!
 //! The std binary (`src/main.rs`) is the world around it: the MuJoCo sim or a synthetic
 //! scene on the bus, System 2 through tract or a simulated co-processor, the CLI.
@@ -17,6 +19,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod bus;
+pub mod canned;
 pub mod cell;
 pub mod clock;
 pub mod fault;

@@ -13,6 +13,7 @@
 
 mod coproc;
 mod guard;
+mod record;
 mod report;
 mod world;
 
@@ -148,6 +149,10 @@ pub(crate) struct Args {
     /// Allocate in the control task after init (proves the guard: the process aborts).
     #[arg(long)]
     selftest_alloc_after_init: bool,
+    /// Write the episode as a canned recording here (`canned.rs`: every tick's input, the
+    /// co-processor's answers and the commands sent), for replay on another target; no faults.
+    #[arg(long)]
+    record_canned: Option<PathBuf>,
 }
 
 // ---- static storage ------------------------------------------------------------------------
@@ -263,6 +268,11 @@ fn run(args: &Args) -> Result<()> {
         cpu_factor: args.cpu_factor,
     };
     let ltm_h = world.ltm_h(args.k)?;
+    if args.record_canned.is_some() && !args.fault.is_empty() {
+        bail!("--record-canned records a run without faults (a replay injects none)");
+    }
+    let mut recorder = args.record_canned.as_ref().map(|_| record::Recorder::new(&cfg, ltm_h.config()));
+    coproc.record = recorder.is_some();
     let fw = Firmware::new(cfg, ltm_h, bufs).map_err(|e| anyhow::anyhow!("firmware init: {e}"))?;
     let fw: &'static mut State = FIRMWARE.init(fw).map_err(|_| anyhow::anyhow!("firmware initialised twice"))?;
     let a = take(memory::BUS_A.init(FrameSlot::EMPTY).ok(), "bus a")?;
@@ -329,6 +339,13 @@ fn run(args: &Args) -> Result<()> {
         let ee = world.ee();
         let cmd = fw.tick(now, &bus, ee, &mut timer);
         tagged(Tag::Inference, || coproc.service(&clock, fw, &mut inj));
+        if let Some(r) = &mut recorder {
+            tagged(Tag::World, || {
+                let published = (bus.front().seq != 0 && bus.front().stamp == now).then(|| bus.front());
+                r.tick(ee, published, &coproc.events, cmd.action);
+                coproc.events.clear();
+            });
+        }
         tagged(Tag::World, || {
             if inj.fires(FaultKind::Saturation) {
                 sat_until = now + 25;
@@ -350,6 +367,12 @@ fn run(args: &Args) -> Result<()> {
     guard::set_tag(Tag::World);
     if let Some(e) = world_err {
         return Err(e.context(format!("world at tick {}", clock.tick())));
+    }
+
+    if let (Some(r), Some(path)) = (recorder, &args.record_canned) {
+        let bytes = r.finish();
+        std::fs::write(path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        writeln!(out, "canned recording: {} ({} bytes, {} ticks)", path.display(), bytes.len(), clock.tick())?;
     }
 
     // ---- report ---------------------------------------------------------------------------
