@@ -33,7 +33,7 @@ use crate::bus::FrameBus;
 use crate::clock::Timer;
 use crate::firmware::{Firmware, FirmwareConfig};
 use crate::link::LinkConfig;
-use crate::memory::{FLOW, FRAME, PIXELS};
+use crate::memory::{FLOW, FRAME};
 
 /// The format's magic and version.
 pub const MAGIC: &[u8; 4] = b"LTMC";
@@ -273,6 +273,3 @@ pub fn replay(
     }
     Ok(differ)
 }
-
-/// Bytes of one recorded frame.
-pub const FRAME_BYTES: usize = 8 + FRAME + 4 * PIXELS + 4 * PIXELS;
