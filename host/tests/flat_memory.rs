@@ -6,40 +6,15 @@
 //! Live heap bytes are counted by this binary's allocator; it holds this one test so no other
 //! test allocates meanwhile.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicI64, Ordering};
-
 use half::f16;
 use ltm_host::policy::factory::TEXT_CACHE;
 use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, default_models_dir};
 use ltm_models::text::{Embedding, TEXT_LEN, TextCache};
 use ltm_sim::Task;
 
-struct Counting;
-
-static LIVE: AtomicI64 = AtomicI64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        LIVE.fetch_add(layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        LIVE.fetch_sub(layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        LIVE.fetch_add(new_size as i64 - layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn live() -> i64 {
-    LIVE.load(Ordering::SeqCst)
-}
+#[path = "common/live_heap.rs"]
+mod live_heap;
+use live_heap::live;
 
 /// Growth allowed between the warm heap and the end (allocator slack, not per-item storage:
 /// one leaked controller alone is ~100 kB, 100 leaked embeddings with their keys ~160 kB).

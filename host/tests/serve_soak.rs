@@ -7,8 +7,6 @@
 //! Live heap bytes are counted by this binary's allocator (server and clients share it; the
 //! clients' buffers are freed before each reading); it holds this one test.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::Instant;
 
 use ltm_host::cli::serve::{Args, bind};
@@ -17,27 +15,9 @@ use ltm_host::serve::client::Client;
 use ltm_host::serve::msgpack::{self, Encoder};
 use ltm_host::serve::wire::{self, Dtype};
 
-struct Counting;
-
-static LIVE: AtomicI64 = AtomicI64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        LIVE.fetch_add(layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        LIVE.fetch_sub(layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        LIVE.fetch_add(new_size as i64 - layout.size() as i64, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/live_heap.rs"]
+mod live_heap;
+use live_heap::live;
 
 const CLIENTS: usize = 8;
 
@@ -125,7 +105,7 @@ fn eight_clients_many_sessions_and_sentences_leave_the_heap_flat() {
         }
         assert_eq!(stop.sessions(), 0, "sessions still open after {n} calls");
         std::thread::sleep(std::time::Duration::from_millis(100));
-        LIVE.load(Ordering::SeqCst)
+        live()
     };
     let warm = settle(warm_calls);
     let t0 = Instant::now();
