@@ -32,6 +32,7 @@ pub mod control;
 pub mod ddim;
 pub mod error;
 pub mod flow;
+pub mod frame;
 pub mod ltm_h;
 pub mod ltm_planar;
 pub mod model;

@@ -20,8 +20,11 @@ enum Cmd {
     Flow(cli::flow::Args),
     /// MuJoCo task suite: list tasks, record the expert dataset.
     Sim(cli::sim::Args),
-    /// Play one episode (`--sim`) and write a GIF with the pixel-motion overlay.
+    /// Play one episode (`--sim`), or run on a camera / clip / frame folder (`--source`), and
+    /// write a GIF with the pixel-motion overlay.
     Run(cli::run::Args),
+    /// Calibrate a camera against the table plane (clicked points) for LTM-planar.
+    Calibrate(cli::calibrate::Args),
     /// Success rates of a policy per task × camera over seeds.
     Eval(cli::eval::Args),
     /// Offline forecast quality for LTM-H over recorded episodes: forecast plan vs exact-motion plan.
@@ -38,6 +41,7 @@ fn main() -> Result<()> {
         Cmd::Flow(a) => cli::flow::run(a),
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
+        Cmd::Calibrate(a) => cli::calibrate::run(a),
         Cmd::Eval(a) => cli::eval::run(a),
         Cmd::EvalForecast(a) => cli::eval_forecast::run(a),
         Cmd::LabelVideo(a) => cli::label_video::run(a),

@@ -1,6 +1,7 @@
 //! `host run --sim`: plays one simulated episode and writes a GIF of it with the ground-truth
 //! pixel motion y(t, t+k) drawn over each frame (arrows) and beside it (colour wheel: hue =
-//! direction, saturation = magnitude), as in the paper's figures.
+//! direction, saturation = magnitude), as in the paper's figures. `host run --source …` runs
+//! the controller on a camera, a clip or a frame folder instead ([`super::live`]).
 
 use std::fs::{self, File};
 use std::io::BufWriter;
@@ -21,12 +22,18 @@ use crate::viz;
 /// Arguments of `host run`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Run in the MuJoCo simulation (the only mode so far).
-    #[arg(long)]
+    /// Run in the MuJoCo simulation, with its privileged views (depth, segmentation, exact
+    /// motion): one episode of `--task`.
+    #[arg(long, conflicts_with = "source")]
     pub sim: bool,
-    /// Task name (`host sim tasks` lists them).
+    /// Run on frames from a source: `v4l2:/dev/video0`, `file:clip.gif` (GIF, APNG, WebP),
+    /// `dir:frames/` (PNG/JPEG by name), `synthetic:WxH`, `sim:task/camera/seed` (the simulated
+    /// arm, seen only through its camera).
     #[arg(long)]
-    pub task: String,
+    pub source: Option<String>,
+    /// Task name (`host sim tasks` lists them), with `--sim`.
+    #[arg(long)]
+    pub task: Option<String>,
     /// Camera name.
     #[arg(long, default_value = "corner_left")]
     pub camera: String,
@@ -62,6 +69,52 @@ pub struct Args {
     /// Upscaling of the picture.
     #[arg(long, default_value_t = 4)]
     pub scale: u32,
+    /// With `--sim`: also write each control step's frame, as the model sees it, as a PNG into
+    /// this directory (what `--source dir:` replays).
+    #[arg(long)]
+    pub frames_dir: Option<PathBuf>,
+    /// The table-plane calibration (`host calibrate` writes it), for `--policy ltm-planar`.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// The hand's position (world m, `X,Y,Z`) when the source has no arm to report it.
+    #[arg(long, value_parser = parse_xyz, default_value = "0,0.4,0.2")]
+    pub ee_pos: [f32; 3],
+    /// Stop after this many frames (Ctrl-C stops too; the GIF is complete either way).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Write one JSON line per step (action, forecast, timings, fault) to this file (`-`:
+    /// standard output).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Frame size to ask a camera for (`WxH`; v4l2 default 640x480, sim default --size).
+    #[arg(long)]
+    pub capture: Option<String>,
+    /// Frames per second: asked of a camera, the pace of `dir:` and `synthetic:` frames.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Pixel format asked of a V4L2 camera.
+    #[cfg(feature = "v4l2")]
+    #[arg(long, value_enum, default_value_t = crate::camera::v4l2::PixelChoice::Auto)]
+    pub pixel_format: crate::camera::v4l2::PixelChoice,
+    /// A camera that goes away: hold and reopen it, or stop.
+    #[arg(long, value_enum, default_value_t = crate::live::OnLoss::Retry)]
+    pub on_loss: crate::live::OnLoss,
+    /// Reopen attempts in a row before the run gives up.
+    #[arg(long, default_value_t = 20)]
+    pub retries: u32,
+    /// Live frames older than this (ms) are refused (the step holds).
+    #[arg(long, default_value_t = 500.0)]
+    pub max_age_ms: f64,
+}
+
+/// `X,Y,Z` → three finite numbers.
+pub fn parse_xyz(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> =
+        s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|e| format!("`{s}`: {e}"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => Err(format!("`{s}`: expected three finite numbers X,Y,Z")),
+    }
 }
 
 fn visible_motion(m: &Motion) -> Vec<(f32, f32)> {
@@ -70,7 +123,7 @@ fn visible_motion(m: &Motion) -> Vec<(f32, f32)> {
 
 /// One picture: the frame with motion arrows | the colour wheel over a dimmed frame; a red
 /// frame marks a System-2 call.
-fn picture(shape: ImageShape, rgb: &[u8], d: &[(f32, f32)], scale: u32, mark: bool) -> RgbImage {
+pub(crate) fn picture(shape: ImageShape, rgb: &[u8], d: &[(f32, f32)], scale: u32, mark: bool) -> RgbImage {
     let mut left = viz::frame_image(shape, rgb, scale);
     let stride = (shape.width / 12).max(2);
     viz::draw_arrows(&mut left, shape, d, scale as f32, stride, 0.75);
@@ -106,10 +159,14 @@ fn picture(shape: ImageShape, rgb: &[u8], d: &[(f32, f32)], scale: u32, mark: bo
 
 /// Runs `host run`.
 pub fn run(a: Args) -> Result<()> {
-    if !a.sim {
-        bail!("only simulated runs exist so far: pass --sim");
+    if let Some(spec) = &a.source {
+        return super::live::run(&a, &spec.parse()?);
     }
-    let task = Task::from_name(&a.task)?;
+    if !a.sim {
+        bail!("pass --sim (a simulated episode) or --source … (a camera, a clip, a frame folder)");
+    }
+    let Some(task_name) = &a.task else { bail!("--sim needs --task (`host sim tasks` lists them)") };
+    let task = Task::from_name(task_name)?;
     let camera: &'static str = CAMERAS[camera_index(&a.camera)?];
     if a.size != 64 && a.size != 128 {
         bail!("--size must be 64 or 128, got {}", a.size);
@@ -148,6 +205,9 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
     let cam = rec.camera.as_ref().context("no camera recorded")?;
+    if let Some(dir) = &a.frames_dir {
+        super::live::write_frames(dir, shape, &rec.frames)?;
+    }
     let last = rec.frames.len().saturating_sub(1);
     if let Some(dir) = &a.png_dir {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
