@@ -39,6 +39,16 @@ impl Drop for Running {
 }
 
 fn serve(policy: PolicyName, model: &str, max_sessions: usize, max_message_mb: usize) -> Running {
+    serve_with(policy, model, max_sessions, max_message_mb, None)
+}
+
+fn serve_with(
+    policy: PolicyName,
+    model: &str,
+    max_sessions: usize,
+    max_message_mb: usize,
+    calib: Option<std::path::PathBuf>,
+) -> Running {
     let a = Args {
         listen: "127.0.0.1:0".into(),
         policy,
@@ -47,6 +57,7 @@ fn serve(policy: PolicyName, model: &str, max_sessions: usize, max_message_mb: u
         max_sessions,
         max_message_mb,
         idle_timeout: 5,
+        calib,
     };
     let server = bind(&a).unwrap();
     let addr = server.local_addr().unwrap();
@@ -102,6 +113,58 @@ fn an_episode_through_the_server_is_the_in_process_episode() {
         assert_eq!(lf, rf, "{policy}: the faults differ");
         assert!(local.iter().any(|a| a[..3].iter().any(|v| v.abs() > 1e-3)), "{policy}: the arm never moved");
     }
+}
+
+#[test]
+fn a_calibrated_server_needs_no_camera_keys() {
+    // the simulator camera's exact calibration, made at twice the frame size: the server
+    // scales it to the client's frames, and the episode is the in-process one
+    let env = Env::new(Task::Push, 0).unwrap();
+    let cam = ltm_sim::render::camera_of(
+        env.data(),
+        ltm_sim::render::camera_id(env.model(), "corner_right").unwrap(),
+        128,
+        128,
+    )
+    .unwrap();
+    let calib = ltm_host::calib::Calibration::from_pinhole(
+        &ltm_sim::ltm_h::pinhole(&cam).unwrap(),
+        ltm_sim::ltm_h::TABLE_POINT,
+        ltm_sim::ltm_h::TABLE_NORMAL,
+        "test",
+    );
+    let path = std::env::temp_dir().join(format!("ltm-serve-calib-{}.json", std::process::id()));
+    calib.save(&path).unwrap();
+    let srv = serve_with(PolicyName::LtmPlanar, "motion", 2, 16, Some(path.clone()));
+    let mut c = Client::connect(&srv.url).unwrap();
+    let meta = c.metadata().unwrap();
+    let episode = format!("{:?}", meta.get("observation_keys").unwrap().get("episode").unwrap());
+    assert!(!episode.contains("camera_K"), "{episode}");
+    // a half-given camera is refused by name
+    let mut msg = Encoder::new();
+    msg.map(2).str("prompt").str("push the block").str("camera_K");
+    wire::put_f32(&mut msg, &[3, 3], &[1.0; 9]);
+    let err = err_of(&mut c, msg.buf);
+    assert!(err.contains("`world_from_camera`") && err.contains("together"), "{err}");
+    drop(c);
+    let (local, lf, _) = actions(PolicyName::LtmPlanar, None, Task::Push, 3, 40);
+    let (remote, rf, _) = actions(PolicyName::LtmPlanar, Some(&srv.url), Task::Push, 3, 40);
+    let bits = |v: &[[f32; 4]]| v.iter().flat_map(|a| a.map(f32::to_bits)).collect::<Vec<_>>();
+    assert_eq!(bits(&local), bits(&remote), "the calibrated server's actions differ");
+    assert_eq!(lf, rf);
+    // --calib is refused where no camera is needed
+    let a = Args {
+        listen: "127.0.0.1:0".into(),
+        policy: PolicyName::LtmS,
+        ltm: ltm("motion"),
+        size: 64,
+        max_sessions: 1,
+        max_message_mb: 1,
+        idle_timeout: 5,
+        calib: Some(path.clone()),
+    };
+    assert!(bind(&a).err().unwrap().to_string().contains("--calib is for"));
+    std::fs::remove_file(&path).ok();
 }
 
 /// A step message for LTM-H without the episode keys.

@@ -89,6 +89,7 @@ fn eight_clients_many_sessions_and_sentences_leave_the_heap_flat() {
         max_sessions: CLIENTS,
         max_message_mb: 16,
         idle_timeout: 30,
+        calib: None,
     };
     let server = bind(&a).unwrap();
     let url = format!("ws://{}", server.local_addr().unwrap());

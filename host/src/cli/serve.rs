@@ -1,10 +1,12 @@
 //! `host serve`: the policy as an openpi-compatible WebSocket server (`host/SERVE.md`).
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Result, bail};
 
+use crate::calib::Calibration;
 use crate::policy::{Factory, LtmArgs, PolicyName, PrevMotionSource};
 use crate::serve::{self, server::Limits, server::Server};
 
@@ -31,6 +33,10 @@ pub struct Args {
     /// Seconds a connection may stay silent before it is closed and its session freed.
     #[arg(long, default_value_t = 120)]
     pub idle_timeout: u64,
+    /// Camera calibration (`host calibrate` writes it) for clients that send no `camera_K` /
+    /// `world_from_camera` (LTM-planar also takes its table plane); ltm-h and ltm-planar.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
 }
 
 /// The server `host serve` would run, bound but not yet serving (tests bind port 0).
@@ -47,6 +53,11 @@ pub fn bind(a: &Args) -> Result<Server> {
     if factory.is_oracle() {
         bail!("--model oracle needs the simulator's expert; serve a trained model (motion, student, …)");
     }
+    let calib = match &a.calib {
+        Some(p) if variant.hand_crafted() => Some(Arc::new(Calibration::load(p)?)),
+        Some(_) => bail!("--calib is for the hand-crafted System 1s (ltm-h, ltm-planar); {} needs no camera", a.policy),
+        None => None,
+    };
     let limits = Limits {
         max_sessions: a.max_sessions,
         max_message: a.max_message_mb.saturating_mul(1 << 20),
@@ -55,9 +66,9 @@ pub fn bind(a: &Args) -> Result<Server> {
     let label = super::eval::label(a.policy, &a.ltm, &factory);
     // load the networks now, so the first client does not wait for it
     factory.give_back(factory.take()?);
-    let metadata = serve::metadata(&factory, &label, &limits);
+    let metadata = serve::metadata(&factory, &label, &limits, calib.is_some());
     println!("{}", factory.describe());
-    Server::bind(&a.listen, factory, metadata, limits)
+    Server::bind(&a.listen, factory, calib, metadata, limits)
 }
 
 /// Runs `host serve`.

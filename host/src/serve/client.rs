@@ -77,6 +77,8 @@ pub struct RemotePolicy {
     seed: u64,
     /// The server's policy (`ltm-h`, `ltm-planar`, …): what it needs sent.
     policy: String,
+    /// Whether the server needs `camera_K` / `world_from_camera` (it has no `--calib`).
+    send_camera: bool,
     started: bool,
     stats: PolicyStats,
 }
@@ -93,8 +95,22 @@ impl RemotePolicy {
     /// Connects for one episode seen through `camera`.
     pub fn connect(url: &str, camera: &'static str, seed: u64) -> Result<Self> {
         let client = Client::connect(url)?;
-        let policy = client.metadata()?.get("policy").and_then(Value::as_text).unwrap_or("").to_owned();
-        Ok(RemotePolicy { client: Some(client), camera, seed, policy, started: false, stats: PolicyStats::default() })
+        let meta = client.metadata()?;
+        let policy = meta.get("policy").and_then(Value::as_text).unwrap_or("").to_owned();
+        // a server with its own calibration does not list the camera keys as needed
+        let send_camera = meta
+            .get("observation_keys")
+            .and_then(|k| k.get("episode"))
+            .is_some_and(|keys| matches!(keys, Value::Array(ks) if ks.iter().any(|k| k.as_text() == Some("camera_K"))));
+        Ok(RemotePolicy {
+            client: Some(client),
+            camera,
+            seed,
+            policy,
+            send_camera,
+            started: false,
+            stats: PolicyStats::default(),
+        })
     }
 }
 
@@ -109,7 +125,7 @@ impl Policy for RemotePolicy {
         let mut e = Encoder::new();
         let ee = env.ee().map(|v| v as f32);
         let hand = self.policy == "ltm-h";
-        let calibrated = hand || self.policy == "ltm-planar";
+        let calibrated = (hand || self.policy == "ltm-planar") && self.send_camera;
         let per_episode = 2 + if calibrated { 2 } else { 0 } + if hand { 3 } else { 0 };
         let n = 2 + usize::from(hand) * 2 + if first { per_episode } else { 0 };
         e.map(n);

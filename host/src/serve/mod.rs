@@ -21,7 +21,7 @@ use server::Limits;
 
 /// What a client gets on connect: the policy, its models, the profile, what it must send and
 /// what it gets back. `label` and `identity` are what `host eval` writes in its report.
-pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
+pub fn metadata(factory: &Factory, label: &str, limits: &Limits, calibrated: bool) -> Vec<u8> {
     let side = factory.shape().width;
     let variant = factory.variant();
     let mut e = Encoder::new();
@@ -45,7 +45,7 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
         "centre crop to the largest square, then resize to {side}x{side} (rgb: area average; depth, \
          segmentation: nearest); camera_K is for the full image and is moved and scaled with it"
     ));
-    let (episode, step): (Vec<&str>, Vec<&str>) = match variant {
+    let (mut episode, step): (Vec<&str>, Vec<&str>) = match variant {
         Variant::LtmH => (
             [&["prompt"][..], &session::LTM_H_EPISODE_KEYS].concat(),
             [&session::STEP_KEYS[..], &session::LTM_H_STEP_KEYS].concat(),
@@ -55,6 +55,11 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
         }
         _ => (vec!["prompt"], session::STEP_KEYS.to_vec()),
     };
+    // with the server's --calib, the camera keys become optional overrides
+    let camera_keys = ["camera_K", "world_from_camera"];
+    if calibrated {
+        episode.retain(|k| !camera_keys.contains(k));
+    }
     e.str("observation_keys").map(3);
     e.str("episode").array(episode.len());
     for k in &episode {
@@ -64,13 +69,16 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits) -> Vec<u8> {
     for k in &step {
         e.str(k);
     }
-    let optional: &[&str] = match variant {
-        Variant::LtmH => &["reset", "seed", "finger_ids", "return_motion"],
-        Variant::LtmPlanar => &["reset", "seed", "table_point", "table_normal", "return_motion"],
-        _ => &["reset", "seed", "return_motion"],
+    let mut optional: Vec<&str> = match variant {
+        Variant::LtmH => vec!["reset", "seed", "finger_ids", "return_motion"],
+        Variant::LtmPlanar => vec!["reset", "seed", "table_point", "table_normal", "return_motion"],
+        _ => vec!["reset", "seed", "return_motion"],
     };
+    if calibrated {
+        optional.extend(camera_keys);
+    }
     e.str("optional").array(optional.len());
-    for k in optional {
+    for k in &optional {
         e.str(k);
     }
     let safety = ltm_sim::arm::safety();

@@ -15,6 +15,7 @@ use tungstenite::{Message, WebSocket};
 
 use super::msgpack;
 use super::session::{CallError, Session};
+use crate::calib::Calibration;
 use crate::policy::Factory;
 
 /// Longest HTTP request head read before the WebSocket handshake.
@@ -45,6 +46,7 @@ pub struct Server {
 #[derive(Debug)]
 struct Shared {
     factory: Arc<Factory>,
+    calib: Option<Arc<Calibration>>,
     metadata: Vec<u8>,
     limits: Limits,
     sessions: AtomicUsize,
@@ -80,12 +82,20 @@ impl Stopper {
 }
 
 impl Server {
-    /// Binds `addr`; `metadata` is the frame every client gets on connect.
-    pub fn bind(addr: &str, factory: Arc<Factory>, metadata: Vec<u8>, limits: Limits) -> Result<Self> {
+    /// Binds `addr`; `metadata` is the frame every client gets on connect, `calib` the camera
+    /// calibration sessions use when a client sends none.
+    pub fn bind(
+        addr: &str,
+        factory: Arc<Factory>,
+        calib: Option<Arc<Calibration>>,
+        metadata: Vec<u8>,
+        limits: Limits,
+    ) -> Result<Self> {
         anyhow::ensure!(limits.max_sessions >= 1, "--max-sessions must be at least 1");
         let listener = TcpListener::bind(addr).with_context(|| format!("cannot listen on {addr}"))?;
         let shared = Arc::new(Shared {
             factory,
+            calib,
             metadata,
             limits,
             sessions: AtomicUsize::new(0),
@@ -264,7 +274,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
     };
     shared.served.fetch_add(1, Ordering::SeqCst);
     ws.send(Message::binary(shared.metadata.clone()))?;
-    let session = match Session::new(shared.factory.clone()) {
+    let session = match Session::new(shared.factory.clone(), shared.calib.clone()) {
         Ok(s) => s,
         Err(e) => {
             let _ = ws.send(Message::text(format!("server error: {e:#}")));

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use half::f16;
-use ltm_core::camera::{Mat3, Pinhole, Vec3};
+use ltm_core::camera::Pinhole;
 use ltm_core::config::{self, MOTION_RANGE};
 use ltm_core::control::Observation;
 use ltm_core::ltm_h::{LtmH, LtmHConfig};
@@ -18,6 +18,7 @@ use ltm_core::ltm_planar::{LtmPlanar, PlanarConfig};
 
 use super::msgpack::{Encoder, Value};
 use super::wire::{self, Dtype, NdArray, WireError};
+use crate::calib::{self, Calibration};
 use crate::geometry::Geometry;
 use crate::policy::{Ctl, Factory, System1Choice, Variant};
 
@@ -44,11 +45,17 @@ struct Episode {
     steps: u64,
 }
 
+/// Where an episode's camera comes from: the message's keys, or the server's `--calib`.
+#[derive(Debug, Clone)]
+enum SceneCamera {
+    Keys { k: [f32; 9], world_from_camera: [f32; 16] },
+    Calib(Arc<Calibration>),
+}
+
 /// A hand-crafted System 1's description of the scene, in the source frame's terms.
 #[derive(Debug, Clone)]
 struct Scene {
-    k: [f32; 9],
-    world_from_camera: [f32; 16],
+    camera: SceneCamera,
     /// LTM-H's body ids; LTM-planar has none.
     ids: Option<SceneIds>,
     /// LTM-planar's table plane (point, normal).
@@ -66,6 +73,7 @@ struct SceneIds {
 #[derive(Debug)]
 pub struct Session {
     factory: Arc<Factory>,
+    calib: Option<Arc<Calibration>>,
     ctl: Option<Ctl>,
     episode: Option<Episode>,
     episodes: u64,
@@ -103,12 +111,14 @@ fn bad(msg: String) -> CallError {
 }
 
 impl Session {
-    /// A session on a controller of `factory` (pooled or new).
-    pub fn new(factory: Arc<Factory>) -> anyhow::Result<Self> {
+    /// A session on a controller of `factory` (pooled or new); `calib` is the server's camera
+    /// calibration, used when an episode's first message sends none.
+    pub fn new(factory: Arc<Factory>, calib: Option<Arc<Calibration>>) -> anyhow::Result<Self> {
         let ctl = factory.take()?;
         let n = factory.shape().pixels();
         Ok(Session {
             factory,
+            calib,
             ctl: Some(ctl),
             episode: None,
             episodes: 0,
@@ -152,7 +162,7 @@ impl Session {
         }
         let seed = wire::uint(msg, "seed")?.unwrap_or(0);
         let variant = self.factory.variant();
-        let scene = if variant.hand_crafted() { Some(scene(msg, variant)?) } else { None };
+        let scene = if variant.hand_crafted() { Some(scene(msg, variant, self.calib.as_ref())?) } else { None };
         let text = self.factory.text(prompt).map_err(CallError::Internal)?;
         let ctl = self.ctl.as_mut().ok_or_else(|| CallError::Internal(anyhow::anyhow!("session closed")))?;
         match &mut ctl.system1_mut().kind {
@@ -300,27 +310,45 @@ fn opt_f64(e: &mut Encoder, v: Option<f64>) {
     };
 }
 
-fn scene(msg: &Value<'_>, variant: Variant) -> Result<Scene, CallError> {
+fn scene(msg: &Value<'_>, variant: Variant, calib: Option<&Arc<Calibration>>) -> Result<Scene, CallError> {
     let (name, keys): (&str, &[&str]) = match variant {
         Variant::LtmH => ("LTM-H", &LTM_H_EPISODE_KEYS),
         _ => ("LTM-planar", &LTM_PLANAR_EPISODE_KEYS),
     };
+    let absent = |k: &str| msg.get(k).is_none_or(|v| matches!(v, Value::Nil));
+    // the camera keys come as a pair; without them the server's --calib stands in
+    let camera_keys = ["camera_K", "world_from_camera"];
+    let use_calib = calib.is_some() && camera_keys.iter().all(|k| absent(k));
     let missing: Vec<&str> =
-        keys.iter().copied().filter(|k| msg.get(k).is_none_or(|v| matches!(v, Value::Nil))).collect();
+        keys.iter().copied().filter(|k| absent(k) && !(use_calib && camera_keys.contains(k))).collect();
     if !missing.is_empty() {
         let list = |ks: &[&str]| ks.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ");
         return Err(bad(format!(
-            "{name} needs {} at the start of an episode; missing: {}",
+            "{name} needs {} at the start of an episode{}; missing: {}",
             list(keys),
+            if calib.is_some() {
+                " (`camera_K` and `world_from_camera` together, or neither: the server's --calib)"
+            } else {
+                ""
+            },
             list(&missing)
         )));
     }
-    let k = wire::fixed::<9>(msg, "camera_K")?.unwrap_or_default();
-    let world_from_camera = wire::fixed::<16>(msg, "world_from_camera")?.unwrap_or([0.0; 16]);
+    let camera = match calib {
+        Some(c) if use_calib => SceneCamera::Calib(c.clone()),
+        _ => SceneCamera::Keys {
+            k: wire::fixed::<9>(msg, "camera_K")?.unwrap_or_default(),
+            world_from_camera: wire::fixed::<16>(msg, "world_from_camera")?.unwrap_or([0.0; 16]),
+        },
+    };
     if variant != Variant::LtmH {
-        let point = wire::fixed::<3>(msg, "table_point")?.unwrap_or(ltm_sim::ltm_h::TABLE_POINT);
-        let normal = wire::fixed::<3>(msg, "table_normal")?.unwrap_or(ltm_sim::ltm_h::TABLE_NORMAL);
-        return Ok(Scene { k, world_from_camera, ids: None, table: (point, normal) });
+        let (p0, n0) = match calib {
+            Some(c) => (c.table_point.map(|v| v as f32), c.table_normal.map(|v| v as f32)),
+            None => (ltm_sim::ltm_h::TABLE_POINT, ltm_sim::ltm_h::TABLE_NORMAL),
+        };
+        let point = wire::fixed::<3>(msg, "table_point")?.unwrap_or(p0);
+        let normal = wire::fixed::<3>(msg, "table_normal")?.unwrap_or(n0);
+        return Ok(Scene { camera, ids: None, table: (point, normal) });
     }
     let gripper_ids = wire::ids(msg, "gripper_ids")?.unwrap_or_default();
     let static_ids = wire::ids(msg, "static_ids")?.unwrap_or_default();
@@ -335,33 +363,17 @@ fn scene(msg: &Value<'_>, variant: Variant) -> Result<Scene, CallError> {
         return Err(bad("`gripper_ids` is empty: LTM-H fits the gripper's motion from its pixels".into()));
     }
     let ids = SceneIds { gripper: gripper_ids, statics: static_ids, fingers: finger_ids };
-    Ok(Scene { k, world_from_camera, ids: Some(ids), table: ([0.0; 3], [0.0, 0.0, 1.0]) })
+    Ok(Scene { camera, ids: Some(ids), table: ([0.0; 3], [0.0, 0.0, 1.0]) })
 }
 
 impl Scene {
     /// The camera of the source frame (`w × h`): `K` and the world-from-camera pose in OpenCV
-    /// axes (x right, y down, z forward), row-major.
+    /// axes (x right, y down, z forward), row-major; or the server's calibration, scaled to
+    /// the frame.
     fn pinhole(&self, w: usize, h: usize) -> Result<Pinhole, CallError> {
-        let k = &self.k;
-        if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
-            return Err(bad("`camera_K`: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)".into()));
+        match &self.camera {
+            SceneCamera::Keys { k, world_from_camera } => calib::pinhole_from(k, world_from_camera, w, h).map_err(bad),
+            SceneCamera::Calib(c) => c.pinhole_for(w, h).map_err(|e| bad(format!("the server's --calib: {e}"))),
         }
-        let t = &self.world_from_camera;
-        if t[12] != 0.0 || t[13] != 0.0 || t[14] != 0.0 || t[15] != 1.0 {
-            return Err(bad("`world_from_camera`: the last row must be [0, 0, 0, 1]".into()));
-        }
-        let col = |j: usize| Vec3::new(t[j], t[4 + j], t[8 + j]);
-        let cam = Pinhole {
-            fx: k[0],
-            fy: k[4],
-            cx: k[2],
-            cy: k[5],
-            width: w,
-            height: h,
-            world_from_cv: Mat3::from_cols(col(0), col(1), col(2)),
-            position: Vec3::new(t[3], t[7], t[11]),
-        };
-        cam.validate().map_err(|e| bad(format!("`camera_K` / `world_from_camera`: {e}")))?;
-        Ok(cam)
     }
 }
