@@ -38,6 +38,7 @@ fn bench(c: &mut Criterion) {
         max_sessions: 2,
         max_message_mb: 16,
         idle_timeout: 600,
+        calib: None,
     };
     let server = bind(&a).expect("server");
     let url = format!("ws://{}", server.local_addr().expect("addr"));

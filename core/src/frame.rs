@@ -116,6 +116,14 @@ pub trait FrameSource {
     /// Waits for the next frame and writes it into `rgb` (`width · height · 3` bytes,
     /// interleaved RGB8, rows top to bottom).
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError>;
+    /// The next frame already reduced to its centre square at `side × side` (area average),
+    /// for a source that does that cheaper than delivering the full frame (a YUYV camera
+    /// resamples before it converts colour); `None`: not offered, call
+    /// [`FrameSource::next_frame`]. The returned info has the full frame's size.
+    fn next_square(&mut self, side: usize, rgb: &mut [u8]) -> Option<Result<FrameInfo, FrameError>> {
+        let _ = (side, rgb);
+        None
+    }
     /// What the last error was about, in words (the device path, the file, the errno), for the
     /// message a person reads; empty when there is nothing to add.
     fn detail(&self) -> &str {

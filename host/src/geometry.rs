@@ -58,35 +58,39 @@ impl Geometry {
         }
     }
 
-    /// Resizes interleaved RGB (`src.0 · src.1 · 3` bytes) into `out` (`side² · 3`).
+    /// Resizes interleaved RGB (`src.0 · src.1 · 3` bytes) into `out` (`side² · 3`): each
+    /// output pixel the mean of the crop's pixels under it, weighted by overlap. Separable:
+    /// every source row of the crop is reduced horizontally once per output row it touches,
+    /// then weighted into that row.
     pub fn rgb(&self, src: &[u8], out: &mut [u8]) {
         if self.is_identity() {
             out.copy_from_slice(src);
             return;
         }
         let (w, n) = (self.src.0, self.side);
-        let step = self.crop_side as f64 / n as f64;
-        for oy in 0..n {
-            let (y0, y1) = (oy as f64 * step, (oy + 1) as f64 * step);
-            for ox in 0..n {
-                let (x0, x1) = (ox as f64 * step, (ox + 1) as f64 * step);
-                let mut acc = [0f64; 3];
-                let mut area = 0f64;
-                for sy in y0.floor() as usize..(y1.ceil() as usize).min(self.crop_side) {
-                    let wy = (y1.min(sy as f64 + 1.0) - y0.max(sy as f64)).max(0.0);
-                    for sx in x0.floor() as usize..(x1.ceil() as usize).min(self.crop_side) {
-                        let wx = (x1.min(sx as f64 + 1.0) - x0.max(sx as f64)).max(0.0);
-                        let p = ((self.crop.1 + sy) * w + self.crop.0 + sx) * 3;
-                        for (a, &v) in acc.iter_mut().zip(&src[p..p + 3]) {
-                            *a += wx * wy * f64::from(v);
-                        }
-                        area += wx * wy;
+        let taps = area_taps(self.crop_side, n);
+        let mut acc = vec![0f32; n * 3];
+        let mut row = vec![0f32; n * 3];
+        for (oy, (y0, wy)) in taps.iter().enumerate() {
+            acc.fill(0.0);
+            for (k, &wk) in wy.iter().enumerate() {
+                let base = ((self.crop.1 + y0 + k) * w + self.crop.0) * 3;
+                let line = &src[base..base + self.crop_side * 3];
+                for ((x0, wx), r) in taps.iter().zip(row.chunks_exact_mut(3)) {
+                    let mut a = [0f32; 3];
+                    for (px, &wv) in line[x0 * 3..(x0 + wx.len()) * 3].chunks_exact(3).zip(wx) {
+                        a[0] += wv * f32::from(px[0]);
+                        a[1] += wv * f32::from(px[1]);
+                        a[2] += wv * f32::from(px[2]);
                     }
+                    r.copy_from_slice(&a);
                 }
-                let o = (oy * n + ox) * 3;
-                for (dst, a) in out[o..o + 3].iter_mut().zip(acc) {
-                    *dst = (a / area.max(1e-12)).round().clamp(0.0, 255.0) as u8;
+                for (a, r) in acc.iter_mut().zip(&row) {
+                    *a += wk * r;
                 }
+            }
+            for (dst, a) in out[oy * n * 3..(oy + 1) * n * 3].iter_mut().zip(&acc) {
+                *dst = a.round().clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -108,6 +112,22 @@ impl Geometry {
             }
         }
     }
+}
+
+/// Area-resize taps from `len` source pixels to `n`: for each output pixel its first source
+/// pixel and the normalised overlap weights of the pixels from there on.
+pub(crate) fn area_taps(len: usize, n: usize) -> Vec<(usize, Vec<f32>)> {
+    let step = len as f64 / n as f64;
+    (0..n)
+        .map(|o| {
+            let (a, b) = (o as f64 * step, (o + 1) as f64 * step);
+            let first = a.floor() as usize;
+            let last = (b.ceil() as usize).min(len);
+            let w: Vec<f64> = (first..last).map(|s| (b.min(s as f64 + 1.0) - a.max(s as f64)).max(0.0)).collect();
+            let total: f64 = w.iter().sum();
+            (first, w.iter().map(|v| (v / total.max(1e-12)) as f32).collect())
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -138,6 +158,19 @@ mod tests {
             let (uv2, _) = small.project(p).unwrap();
             assert!((uv2.x - (uv.x - 80.0) * g.scale()).abs() < 1e-3 && (uv2.y - uv.y * g.scale()).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn area_resize_is_the_mean_under_each_output_pixel() {
+        // 6×6 → 4×4 (1.5 source pixels per output): output (0, 0) covers source x, y ∈ [0, 1.5)
+        let g = Geometry::new(6, 6, 4).unwrap();
+        let src: Vec<u8> = (0..36).flat_map(|i| [(i * 7) as u8, 0, 255]).collect();
+        let mut out = vec![0u8; 4 * 4 * 3];
+        g.rgb(&src, &mut out);
+        let v = |x: usize, y: usize| f64::from(src[(y * 6 + x) * 3]);
+        let want = (v(0, 0) + 0.5 * v(1, 0) + 0.5 * v(0, 1) + 0.25 * v(1, 1)) / 2.25;
+        assert_eq!(f64::from(out[0]), want.round());
+        assert!(out.chunks_exact(3).all(|p| p[1] == 0 && p[2] == 255));
     }
 
     #[test]

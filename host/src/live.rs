@@ -180,7 +180,12 @@ pub fn run(
                 sum.end = format!("{} frames done", sum.steps);
                 break;
             }
-            let got = rig.next_frame(&mut full).and_then(|info| {
+            // a source that reduces frames to the profile itself (a YUYV camera) does it cheaper
+            let (got, square) = match rig.next_square(shape.width, &mut rgb) {
+                Some(r) => (r, true),
+                None => (rig.next_frame(&mut full), false),
+            };
+            let got = got.and_then(|info| {
                 let now = rig.clock_us().unwrap_or(info.stamp_us);
                 gate.admit(&info, now).map(|()| info)
             });
@@ -223,7 +228,9 @@ pub fn run(
             };
             let (decision, action, fault) = match info {
                 Some(_) => {
-                    g.rgb(&full, &mut rgb);
+                    if !square {
+                        g.rgb(&full, &mut rgb);
+                    }
                     have_frame = true;
                     let obs = Observation { rgb: &rgb, depth: None, seg: None, ee };
                     let d = ctl.step(&obs, None);

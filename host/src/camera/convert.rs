@@ -6,6 +6,8 @@ use image::ImageDecoder;
 use image::codecs::jpeg::JpegDecoder;
 use ltm_core::frame::FrameError;
 
+use crate::geometry::{Geometry, area_taps};
+
 /// YUYV 4:2:2 (`Y0 U Y1 V` per two pixels, BT.601 limited range, as UVC cameras send it) to
 /// RGB8. `stride` is the bytes per source row (≥ `2 · width`, V4L2's `bytesperline`); `width`
 /// must be even.
@@ -18,17 +20,72 @@ pub fn yuyv_to_rgb(src: &[u8], width: usize, height: usize, stride: usize, out: 
     }
     for (y, row_out) in out.chunks_exact_mut(width * 3).enumerate() {
         let row = &src[y * stride..y * stride + 2 * width];
-        for (quad, px) in row.chunks_exact(4).zip(row_out.chunks_exact_mut(6)) {
-            let (u, v) = (i32::from(quad[1]) - 128, i32::from(quad[3]) - 128);
+        for (q, o) in row.as_chunks::<4>().0.iter().zip(row_out.as_chunks_mut::<6>().0) {
             // fixed point (× 256) BT.601: R = 1.164 (Y−16) + 1.596 V, G = … − 0.392 U − 0.813 V,
-            // B = … + 2.017 U
-            let (ru, gu, bu) = (409 * v, -100 * u - 208 * v, 516 * u);
-            for (k, &yy) in [quad[0], quad[2]].iter().enumerate() {
-                let c = 298 * (i32::from(yy) - 16) + 128;
-                px[3 * k] = clamp8((c + ru) >> 8);
-                px[3 * k + 1] = clamp8((c + gu) >> 8);
-                px[3 * k + 2] = clamp8((c + bu) >> 8);
+            // B = … + 2.017 U; +128 rounds
+            let (u, v) = (i32::from(q[1]) - 128, i32::from(q[3]) - 128);
+            let (r, g, b) = (409 * v + 128, -100 * u - 208 * v + 128, 516 * u + 128);
+            let (c0, c1) = (298 * (i32::from(q[0]) - 16), 298 * (i32::from(q[2]) - 16));
+            o[0] = clamp8((c0 + r) >> 8);
+            o[1] = clamp8((c0 + g) >> 8);
+            o[2] = clamp8((c0 + b) >> 8);
+            o[3] = clamp8((c1 + r) >> 8);
+            o[4] = clamp8((c1 + g) >> 8);
+            o[5] = clamp8((c1 + b) >> 8);
+        }
+    }
+    Ok(())
+}
+
+/// YUYV straight to the model's square frame: the centre crop of Y, U and V area-averaged to
+/// `g.side` (chroma at its own half horizontal resolution), then converted — 4,096 colour
+/// conversions instead of 307,200 for a 640×480 camera. Resampling and the affine BT.601 map
+/// commute, so this differs from converting first only where colours clip (at most a few
+/// levels; `tests::fused_matches_convert_then_resize`).
+pub fn yuyv_to_square(src: &[u8], stride: usize, g: &Geometry, out: &mut [u8]) -> Result<(), FrameError> {
+    let (w, h) = g.src;
+    let n = g.side;
+    if !w.is_multiple_of(2) || stride < 2 * w || out.len() != n * n * 3 {
+        return Err(FrameError::Length);
+    }
+    if h > 0 && src.len() < stride * (h - 1) + 2 * w {
+        return Err(FrameError::Undecodable);
+    }
+    let taps = area_taps(g.crop_side, n);
+    // per output column: luma taps over pixels, chroma taps over pixel pairs (as luma taps
+    // applied to the pair each pixel belongs to)
+    let (mut yrow, mut urow, mut vrow) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    let (mut ya, mut ua, mut va) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    for (oy, (y0, wy)) in taps.iter().enumerate() {
+        ya.fill(0.0);
+        ua.fill(0.0);
+        va.fill(0.0);
+        for (k, &wk) in wy.iter().enumerate() {
+            let line = &src[(g.crop.1 + y0 + k) * stride..][..2 * w];
+            for (ox, (x0, wx)) in taps.iter().enumerate() {
+                let (mut ys, mut us, mut vs) = (0f32, 0f32, 0f32);
+                for (j, &wv) in wx.iter().enumerate() {
+                    let x = g.crop.0 + x0 + j;
+                    let pair = 4 * (x / 2);
+                    ys += wv * f32::from(line[2 * x]);
+                    us += wv * f32::from(line[pair + 1]);
+                    vs += wv * f32::from(line[pair + 3]);
+                }
+                yrow[ox] = ys;
+                urow[ox] = us;
+                vrow[ox] = vs;
             }
+            for i in 0..n {
+                ya[i] += wk * yrow[i];
+                ua[i] += wk * urow[i];
+                va[i] += wk * vrow[i];
+            }
+        }
+        for (i, o) in out[oy * n * 3..(oy + 1) * n * 3].chunks_exact_mut(3).enumerate() {
+            let (c, u, v) = (1.164 * (ya[i] - 16.0), ua[i] - 128.0, va[i] - 128.0);
+            o[0] = (c + 1.596 * v).round().clamp(0.0, 255.0) as u8;
+            o[1] = (c - 0.391 * u - 0.813 * v).round().clamp(0.0, 255.0) as u8;
+            o[2] = (c + 2.018 * u).round().clamp(0.0, 255.0) as u8;
         }
     }
     Ok(())
@@ -116,6 +173,23 @@ mod tests {
         yuyv_to_rgb(&padded, w, h, stride, &mut out).unwrap();
         let worst = rgb.iter().zip(&out).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
         assert!(worst <= 3, "round trip off by {worst}");
+    }
+
+    #[test]
+    fn fused_matches_convert_then_resize() {
+        let (w, h) = (160, 120);
+        let mut rgb = vec![0u8; w * h * 3];
+        crate::camera::synthetic::SyntheticSource::new(w, h, 30.0, None).draw(3, &mut rgb);
+        let yuyv = rgb_to_yuyv(&rgb, w, h);
+        let g = Geometry::new(w, h, 64).unwrap();
+        let mut full = vec![0u8; w * h * 3];
+        yuyv_to_rgb(&yuyv, w, h, 2 * w, &mut full).unwrap();
+        let (mut a, mut b) = (vec![0u8; 64 * 64 * 3], vec![0u8; 64 * 64 * 3]);
+        g.rgb(&full, &mut a);
+        yuyv_to_square(&yuyv, 2 * w, &g, &mut b).unwrap();
+        let diff: Vec<u8> = a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).collect();
+        let mean = diff.iter().map(|&d| f64::from(d)).sum::<f64>() / diff.len() as f64;
+        assert!(*diff.iter().max().unwrap() <= 6 && mean < 0.6, "max {:?} mean {mean}", diff.iter().max());
     }
 
     #[test]

@@ -15,8 +15,9 @@ use linuxvideo::stream::ReadStream;
 use linuxvideo::{BufType, Device, Fract};
 use ltm_core::frame::{FrameError, FrameInfo, FrameSource};
 
-use super::convert::{decode_jpeg, yuyv_to_rgb};
+use super::convert::{decode_jpeg, yuyv_to_rgb, yuyv_to_square};
 use super::monotonic_us;
+use crate::geometry::Geometry;
 
 /// Which pixel format to ask the camera for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -156,16 +157,13 @@ impl V4l2Source {
     }
 }
 
-impl FrameSource for V4l2Source {
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
+impl V4l2Source {
+    /// Waits (poll, up to the timeout) for a filled buffer and hands its bytes to `decode`.
+    fn dequeue(
+        &mut self,
+        decode: impl FnOnce(PixelFormat, &[u8]) -> Result<(), FrameError>,
+    ) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size;
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
         let Some(stream) = self.stream.as_mut() else {
             self.detail = format!("{}: not streaming (recover first)", self.path.display());
             return Err(FrameError::Disconnected);
@@ -182,18 +180,10 @@ impl FrameSource for V4l2Source {
             self.detail = format!("{}: the device stopped answering (unplugged?)", self.path.display());
             return Err(FrameError::Disconnected);
         }
-        let (fourcc, stride) = (self.fourcc, self.stride);
+        let fourcc = self.fourcc;
         let stamp_us = monotonic_us();
-        let res = stream.dequeue(|buf| {
-            if buf.is_error() {
-                return Ok(Err(FrameError::Undecodable));
-            }
-            Ok(if fourcc == PixelFormat::YUYV {
-                yuyv_to_rgb(&buf, w, h, stride, rgb)
-            } else {
-                decode_jpeg(&buf, w, h, rgb)
-            })
-        });
+        let res =
+            stream.dequeue(|buf| Ok(if buf.is_error() { Err(FrameError::Undecodable) } else { decode(fourcc, &buf) }));
         match res {
             Ok(Ok(())) => {
                 let seq = self.seq;
@@ -212,6 +202,39 @@ impl FrameSource for V4l2Source {
                 Err(self.fail(k, "dequeuing a frame", &e))
             }
         }
+    }
+}
+
+impl FrameSource for V4l2Source {
+    fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
+        let (w, h) = self.size;
+        if rgb.len() != w * h * 3 {
+            return Err(FrameError::Length);
+        }
+        let stride = self.stride;
+        self.dequeue(|fourcc, data| {
+            if fourcc == PixelFormat::YUYV {
+                yuyv_to_rgb(data, w, h, stride, rgb)
+            } else {
+                decode_jpeg(data, w, h, rgb)
+            }
+        })
+    }
+
+    fn next_square(&mut self, side: usize, rgb: &mut [u8]) -> Option<Result<FrameInfo, FrameError>> {
+        if self.fourcc != PixelFormat::YUYV {
+            return None;
+        }
+        let g = Geometry::new(self.size.0, self.size.1, side)?;
+        if rgb.len() != side * side * 3 {
+            return Some(Err(FrameError::Length));
+        }
+        let stride = self.stride;
+        Some(self.dequeue(|_, data| yuyv_to_square(data, stride, &g, rgb)))
     }
 
     fn detail(&self) -> &str {
