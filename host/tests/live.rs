@@ -94,6 +94,24 @@ fn replayed_frames_forecast_what_the_sim_episode_forecast() {
         assert!(f_live == f_sim, "forecast at step {s_sim} differs");
     }
     assert_eq!(acts.len(), rec.steps);
+
+    // the same frames as a lossless animated PNG, through `--source file:`
+    let apng = dir.join("episode.png");
+    {
+        let mut enc = png::Encoder::new(std::fs::File::create(&apng).unwrap(), 64, 64);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_animated(rec.frames.len() as u32, 0).unwrap();
+        enc.set_frame_delay(1, 50).unwrap();
+        let mut w = enc.write_header().unwrap();
+        for f in &rec.frames {
+            w.write_image_data(&f.rgb).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let mut clip = AnimSource::open(&apng).unwrap();
+    let (sum, fc_file, ..) = run_collect(&factory, &mut clip, &opts(&instruction, seed, Some(rec.steps as u64)));
+    assert_eq!(sum.steps, rec.steps as u64);
+    assert!(fc_file == fc, "file: forecasts differ from dir: (and so from the sim episode)");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -187,6 +205,16 @@ fn a_clip_plays_to_its_end_and_a_broken_one_is_named() {
     assert!(sum.steps < 14 && sum.steps > 2, "{sum:?}");
     assert!(faults.iter().flatten().any(|f| f.starts_with("undecodable frame")), "{faults:?}");
     assert_eq!(sum.end, "end of source");
+    // a (still, lossless) WebP is a one-frame clip
+    let webp = dir.join("still.webp");
+    let mut rgb = vec![0u8; 96 * 72 * 3];
+    SyntheticSource::new(96, 72, 10.0, None).draw(0, &mut rgb);
+    image::RgbImage::from_raw(96, 72, rgb.clone()).unwrap().save(&webp).unwrap();
+    let mut still = AnimSource::open(&webp).unwrap();
+    let mut got = vec![0u8; 96 * 72 * 3];
+    assert_eq!(still.next_frame(&mut got).unwrap().seq, 0);
+    assert_eq!(got, rgb, "lossless");
+    assert_eq!(still.next_frame(&mut got), Err(ltm_core::frame::FrameError::End));
     // unknown and unsupported files are refused with their name
     let e = AnimSource::open(&dir.join("clip.mp4")).unwrap_err().to_string();
     assert!(e.contains("clip.mp4") && e.contains("dir:"), "{e}");

@@ -140,12 +140,16 @@ impl AnimSource {
             "png" | "apng" => {
                 let d = PngDecoder::new(open()?).map_err(bad)?;
                 let (w, h) = image::ImageDecoder::dimensions(&d);
-                (d.apng().map_err(bad)?.into_frames(), (w, h))
+                if d.is_apng().map_err(bad)? {
+                    (d.apng().map_err(bad)?.into_frames(), (w, h))
+                } else {
+                    (still(d)?, (w, h))
+                }
             }
             "webp" => {
                 let d = WebPDecoder::new(open()?).map_err(bad)?;
                 let (w, h) = image::ImageDecoder::dimensions(&d);
-                (d.into_frames(), (w, h))
+                if d.has_animation() { (d.into_frames(), (w, h)) } else { (still(d)?, (w, h)) }
             }
             "mp4" | "mkv" | "mov" | "avi" | "webm" => anyhow::bail!(
                 "{}: no pure-Rust decoder for this container's video is built in; convert it to frames \
@@ -168,6 +172,12 @@ impl AnimSource {
             done: false,
         })
     }
+}
+
+/// A still image as a one-frame clip.
+fn still(d: impl image::ImageDecoder) -> anyhow::Result<Frames<'static>> {
+    let img = image::DynamicImage::from_decoder(d)?.to_rgba8();
+    Ok(Frames::new(Box::new(std::iter::once(Ok(image::Frame::new(img))))))
 }
 
 impl FrameSource for AnimSource {
