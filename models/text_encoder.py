@@ -6,11 +6,16 @@ offline stand-in. Licence: the wrapper package says MIT (authorship unverifiable
 model card says apache-2.0.
 """
 import os
+import sys
 
 import numpy as np
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+# progress bars (transformers' "Loading weights") only on a terminal: a training log gets none
+if not sys.stderr.isatty():
+    os.environ.setdefault("TQDM_DISABLE", "1")
+    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
 
 _MODEL = None
 # Sentences are cut at this many WordPiece tokens ([CLS] and [SEP] included), here and in Rust.
