@@ -15,7 +15,11 @@ fn main() -> TractResult<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let path = args.first().ok_or_else(|| anyhow::anyhow!("usage: tract_profile MODEL.onnx [--reps N] [--size 64]"))?;
     let flag = |name: &str, default: usize| -> usize {
-        args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(default)
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
     };
     let (reps, side) = (flag("--reps", 50), flag("--size", 64));
     let mut model = tract_onnx::onnx().model_for_path(path)?;
@@ -70,7 +74,13 @@ fn main() -> TractResult<()> {
     }
     let total: Duration = per_node.values().sum::<Duration>() / reps as u32;
     let median = whole[whole.len() / 2];
-    println!("{path}: {} nodes; a call {:.2} ms (median of {reps}); profiled {:.2} ms, in nodes {:.2} ms", model.nodes().len(), ms(median), ms(profiled), ms(total));
+    println!(
+        "{path}: {} nodes; a call {:.2} ms (median of {reps}); profiled {:.2} ms, in nodes {:.2} ms",
+        model.nodes().len(),
+        ms(median),
+        ms(profiled),
+        ms(total)
+    );
     println!();
     println!("| op | nodes | ms per call | share |");
     println!("|---|---|---|---|");
@@ -78,7 +88,11 @@ fn main() -> TractResult<()> {
     ops.sort_by(|a, b| b.1.0.cmp(&a.1.0));
     for (op, (d, n)) in &ops {
         let per_call = *d / reps as u32;
-        println!("| {op} | {n} | {:.3} | {:.1} % |", ms(per_call), 100.0 * per_call.as_secs_f64() / total.as_secs_f64());
+        println!(
+            "| {op} | {n} | {:.3} | {:.1} % |",
+            ms(per_call),
+            100.0 * per_call.as_secs_f64() / total.as_secs_f64()
+        );
     }
     println!();
     println!("slowest nodes:");
