@@ -85,7 +85,7 @@ fn main() -> TractResult<()> {
     println!("| op | nodes | ms per call | share |");
     println!("|---|---|---|---|");
     let mut ops: Vec<_> = per_op.into_iter().collect();
-    ops.sort_by(|a, b| b.1.0.cmp(&a.1.0));
+    ops.sort_by_key(|o| std::cmp::Reverse(o.1.0));
     for (op, (d, n)) in &ops {
         let per_call = *d / reps as u32;
         println!(
@@ -97,7 +97,7 @@ fn main() -> TractResult<()> {
     println!();
     println!("slowest nodes:");
     let mut nodes: Vec<_> = per_node.into_iter().collect();
-    nodes.sort_by(|a, b| b.1.cmp(&a.1));
+    nodes.sort_by_key(|n| std::cmp::Reverse(n.1));
     for (id, d) in nodes.iter().take(12) {
         let n = model.node(*id);
         let out = n.outputs.first().map(|o| format!("{:?}", o.fact.shape)).unwrap_or_default();
