@@ -16,8 +16,11 @@ fn arr(dir: &std::path::Path, name: &str) -> (Vec<usize>, Vec<f32>) {
     (a.shape.clone(), a.data)
 }
 
-/// Runs `path` in f16 on the golden inputs `feeds` (by input name) and returns its output.
-fn run_f16(path: &std::path::Path, feeds: &[(&str, Vec<usize>, Vec<f32>)]) -> Vec<f32> {
+/// Golden inputs by input name: (name, shape, values).
+type Feeds = Vec<(&'static str, Vec<usize>, Vec<f32>)>;
+
+/// Runs `path` in f16 on the golden inputs `feeds` and returns its output.
+fn run_f16(path: &std::path::Path, feeds: &Feeds) -> Vec<f32> {
     let mut model = tract_onnx::onnx().model_for_path(path).unwrap();
     let names: Vec<String> = model.input_outlets().unwrap().iter().map(|o| model.node(o.node).name.clone()).collect();
     let mut inputs: TVec<TValue> = tvec![];
@@ -48,7 +51,7 @@ fn every_manifest_model_in_f16_stays_near_fp32() {
         if only.as_deref().is_some_and(|o| !o.split(',').any(|s| s == stem)) {
             continue;
         }
-        let (feeds, tol): (Vec<(&str, Vec<usize>, Vec<f32>)>, f32) = match e.role.as_str() {
+        let (feeds, tol): (Feeds, f32) = match e.role.as_str() {
             "system2" => {
                 let f = |n: &str| arr(&dir, &format!("{stem}_golden_{n}.npy"));
                 let ((ss, s), (ts, t), (xs, x)) = (f("sample"), f("timestep"), f("text"));
