@@ -260,3 +260,22 @@ fn ctrl_c_stops_the_run_and_the_gif_is_complete() {
     assert!(n >= 11, "{n} frames");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn json_to_stdout_leaves_only_json_there() {
+    let dir = tmp("json");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_host"))
+        .args(["run", "--source", "synthetic:96x72", "--instruction", "open the drawer", "--model", "motion"])
+        .args(["--policy", "ltm-s", "--frames", "12", "--json", "-", "--out"])
+        .arg(dir.join("x.gif"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 12);
+    assert_eq!(lines.iter().filter(|l| l["forecast"] == true).count(), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("12 frames done"));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -120,11 +120,20 @@ pub fn run(a: &Args, spec: &SourceSpec) -> Result<()> {
     if let Some(dir) = &a.png_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    // with `--json -` standard output carries only JSON lines; the rest goes to stderr
+    let json_on_stdout = a.json.as_ref().is_some_and(|p| p.as_os_str() == "-");
+    let say = |line: String| {
+        if json_on_stdout {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
     let every = a.every.max(1) as u64;
     let (w, h) = rig.size();
-    println!("source     {} ({w}×{h} → {s}×{s})", a.source.as_deref().unwrap_or(""), s = a.size);
-    println!("policy     {} — {}", a.policy, factory.describe());
-    println!("instruction \"{instruction}\"");
+    say(format!("source     {} ({w}×{h} → {s}×{s})", a.source.as_deref().unwrap_or(""), s = a.size));
+    say(format!("policy     {} — {}", a.policy, factory.describe()));
+    say(format!("instruction \"{instruction}\""));
     let mut last_stamp: Option<u64> = None;
     let mut s2 = vec![];
     let mut gif_frames = 0usize;
@@ -141,7 +150,7 @@ pub fn run(a: &Args, spec: &SourceSpec) -> Result<()> {
                 (None, None) => "forecast".into(),
             };
             let act = s.action.map(|v| format!("{v:+.2}")).join(" ");
-            println!("step {:>5} {seq:<12} {what}  action [{act}]", s.step);
+            say(format!("step {:>5} {seq:<12} {what}  action [{act}]", s.step));
         }
         if let Some(out) = json.as_mut() {
             let line = StepLine {
@@ -185,11 +194,11 @@ pub fn run(a: &Args, spec: &SourceSpec) -> Result<()> {
     let sum = sum?;
     let med = ltm_sim::eval::median(&s2).unwrap_or(f64::NAN);
     let max = s2.iter().copied().fold(f64::NAN, f64::max);
-    println!(
+    say(format!(
         "{} steps ({} held, {} dropped frames, {} reopenings), {} System-2 calls (median {med:.1} ms, max {max:.1} ms): {}",
         sum.steps, sum.held, sum.dropped, sum.reopened, sum.forecasts, sum.end
-    );
-    println!("wrote {} ({gif_frames} frames, red border = System-2 call)", a.out.display());
+    ));
+    say(format!("wrote {} ({gif_frames} frames, red border = System-2 call)", a.out.display()));
     Ok(())
 }
 
