@@ -45,7 +45,10 @@ ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
     ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-s_student", "LTM-S", "as LTM-H", S1, "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
+    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1,
+     "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1,
+     "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1, "sys1-only"),
     ("ltm-h_student_prev-zero", "LTM-H, prev motion zero", "student, 2 calls, previous motion always zero", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=zero k=10"),
@@ -179,7 +182,8 @@ def summary(rows):
             "rows played, how many each solves that the other does not, and the exact two-sided sign test p on "
             "those; p ≥ 0.05 means the difference is within chance.", ""]
 
-    for name, label, goal in (("ltm-s_student", "LTM-S", 60), ("ltm-h_student", "LTM-H", 50)):
+    for name, label, goal in (("ltm-s_student", "LTM-S", 60), ("ltm-h_motion", "LTM-H (fast System 2)", 50),
+                              ("ltm-h_student", "LTM-H (student)", 50)):
         r = rows[name]
         if r is None:
             out.append(f"- {label} ≥ {goal} %: `{name}` not run yet")
@@ -221,6 +225,10 @@ def summary(rows):
 
     compare("ltm-s_student", "sys1-only", "LTM-S beats `sys1-only`", beats)
     compare("ltm-h_student", "sys1-only", "LTM-H beats `sys1-only`", beats)
+    def gain(ka, kb, n, p):
+        return f"motion − student = {100 * (ka - kb) / n:+.1f} points" + (", within chance" if p >= 0.05 else "")
+
+    compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)", gain)
     compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
     compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
     compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)

@@ -123,10 +123,10 @@ impl PrevMotionSource {
 /// and `host eval-forecast` share.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {
-    /// System-2 model: a `variant` from the manifest (motion, motion-quant, teacher, student,
-    /// student-quant), or `oracle` (the simulator's exact motion of the expert's next k steps:
-    /// System 1's ceiling).
-    #[arg(long, default_value = "student")]
+    /// System-2 model: a `variant` from the manifest (motion: the fast U-Net, one call;
+    /// motion-quant, teacher, student, student-quant), or `oracle` (the simulator's exact motion
+    /// of the expert's next k steps: System 1's ceiling).
+    #[arg(long, default_value = "motion")]
     pub model: String,
     /// DDIM steps; default: the step count the manifest gives the model.
     #[arg(long)]
