@@ -44,6 +44,12 @@ impl FrameInfo {
     }
 }
 
+/// Checks that `rgb` holds exactly one interleaved RGB8 frame of `size` (width, height): what
+/// every [`FrameSource::next_frame`] does before it writes.
+pub fn check_rgb_len(size: (usize, usize), rgb: &[u8]) -> Result<(), FrameError> {
+    if rgb.len() == size.0 * size.1 * 3 { Ok(()) } else { Err(FrameError::Length) }
+}
+
 /// Why a source gave no frame, or why a frame was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FrameError {

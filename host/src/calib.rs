@@ -109,26 +109,36 @@ impl Calibration {
     /// The exact calibration of a camera whose geometry is known (the simulator's), on the
     /// simulator's table plane.
     pub fn from_pinhole(cam: &Pinhole, table_point: [f32; 3], table_normal: [f32; 3], method: &str) -> Self {
-        let m = cam.world_from_cv;
-        let (r, p) = (m.to_cols_array_2d(), cam.position);
+        let (k, t) = camera_keys(cam);
         let d = |v: f32| f64::from(v);
+        let row = |i: usize| [d(t[4 * i]), d(t[4 * i + 1]), d(t[4 * i + 2]), d(t[4 * i + 3])];
         Calibration {
             format: FORMAT.into(),
             image_size: [cam.width, cam.height],
-            camera_k: [[d(cam.fx), 0.0, d(cam.cx)], [0.0, d(cam.fy), d(cam.cy)], [0.0, 0.0, 1.0]],
-            // glam's columns are the camera axes in the world: row i = (x_i, y_i, z_i, p_i)
-            world_from_camera: [
-                [d(r[0][0]), d(r[1][0]), d(r[2][0]), d(p.x)],
-                [d(r[0][1]), d(r[1][1]), d(r[2][1]), d(p.y)],
-                [d(r[0][2]), d(r[1][2]), d(r[2][2]), d(p.z)],
-                [0.0, 0.0, 0.0, 1.0],
-            ],
+            camera_k: [[d(k[0]), d(k[1]), d(k[2])], [d(k[3]), d(k[4]), d(k[5])], [d(k[6]), d(k[7]), d(k[8])]],
+            world_from_camera: [row(0), row(1), row(2), row(3)],
             table_point: table_point.map(d),
             table_normal: table_normal.map(d),
             rms_px: None,
             method: method.into(),
         }
     }
+}
+
+/// `camera_K` (3×3) and `world_from_camera` (4×4, OpenCV axes), both row-major, of a camera:
+/// the inverse of [`pinhole_from`], what a client sends and the calibration file stores.
+pub fn camera_keys(cam: &Pinhole) -> ([f32; 9], [f32; 16]) {
+    let k = [cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0];
+    // glam's columns are the camera axes in the world: row i = (x_i, y_i, z_i, p_i)
+    let mut t = [0.0f32; 16];
+    for row in 0..3 {
+        for col in 0..3 {
+            t[row * 4 + col] = cam.world_from_cv.col(col)[row];
+        }
+        t[row * 4 + 3] = cam.position[row];
+    }
+    t[15] = 1.0;
+    (k, t)
 }
 
 /// A camera from `camera_K` (3×3) and `world_from_camera` (4×4, OpenCV axes), both row-major,

@@ -64,20 +64,31 @@ fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
-#[test]
-fn replayed_frames_forecast_what_the_sim_episode_forecast() {
-    let task = Task::from_name("door-open").unwrap();
-    let (camera, seed) = (CAMERAS[0], 3);
-    let factory = Factory::new(ltm_host::policy::Variant::LtmS, &ltm(), 64).unwrap();
+/// One in-process LTM-S episode (`host run --sim`'s path): the recording (every step's frame
+/// when `record_every` is 1), the task's instruction and every forecast by step.
+fn sim_episode(
+    factory: &Factory,
+    task: &str,
+    camera: &'static str,
+    seed: u64,
+    record_every: Option<usize>,
+) -> (ltm_sim::Recording, String, Vec<(usize, Vec<f16>)>) {
+    let task = Task::from_name(task).unwrap();
     let mut p = factory.policy(task, camera, seed).unwrap();
     p.record_forecasts();
     let env = ltm_sim::Env::new(task, seed).unwrap();
     let mut renderer = Renderer::new(env.model(), 64, 64).unwrap();
     let instruction = env.instruction().to_owned();
     drop(env);
-    let rec = play(task, seed, &mut p, Some(View { renderer: &mut renderer, camera, record_every: Some(1) })).unwrap();
-    let sim_forecasts = std::mem::take(&mut p.forecasts);
-    drop(p);
+    let rec = play(task, seed, &mut p, Some(View { renderer: &mut renderer, camera, record_every })).unwrap();
+    (rec, instruction, std::mem::take(&mut p.forecasts))
+}
+
+#[test]
+fn replayed_frames_forecast_what_the_sim_episode_forecast() {
+    let seed = 3;
+    let factory = Factory::new(ltm_host::policy::Variant::LtmS, &ltm(), 64).unwrap();
+    let (rec, instruction, sim_forecasts) = sim_episode(&factory, "door-open", CAMERAS[0], seed, Some(1));
     let dir = tmp("replay");
     let shape = ltm_core::config::ImageShape { height: 64, width: 64 };
     ltm_host::cli::live::write_frames(&dir, shape, &rec.frames).unwrap();
@@ -117,16 +128,9 @@ fn replayed_frames_forecast_what_the_sim_episode_forecast() {
 
 #[test]
 fn the_simulated_rig_behind_the_frame_seam_plays_the_in_process_episode() {
-    let task = Task::from_name("drawer-close").unwrap();
     let (camera, seed) = (CAMERAS[1], 5);
     let factory = Factory::new(ltm_host::policy::Variant::LtmS, &ltm(), 64).unwrap();
-    let mut p = factory.policy(task, camera, seed).unwrap();
-    let env = ltm_sim::Env::new(task, seed).unwrap();
-    let mut renderer = Renderer::new(env.model(), 64, 64).unwrap();
-    let instruction = env.instruction().to_owned();
-    drop(env);
-    let rec = play(task, seed, &mut p, Some(View { renderer: &mut renderer, camera, record_every: None })).unwrap();
-    drop(p);
+    let (rec, instruction, _) = sim_episode(&factory, "drawer-close", camera, seed, None);
     let n = rec.steps.min(80);
     let mut rig = SimRig::new("drawer-close", camera, seed, 64, 64).unwrap();
     let (sum, _, acts, faults) = run_collect(&factory, &mut rig, &opts(&instruction, seed, Some(n as u64)));

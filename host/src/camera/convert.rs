@@ -4,7 +4,7 @@ use std::io::Cursor;
 
 use image::ImageDecoder;
 use image::codecs::jpeg::JpegDecoder;
-use ltm_core::frame::FrameError;
+use ltm_core::frame::{FrameError, check_rgb_len};
 
 use crate::geometry::{Geometry, area_taps};
 
@@ -12,12 +12,8 @@ use crate::geometry::{Geometry, area_taps};
 /// RGB8. `stride` is the bytes per source row (≥ `2 · width`, V4L2's `bytesperline`); `width`
 /// must be even.
 pub fn yuyv_to_rgb(src: &[u8], width: usize, height: usize, stride: usize, out: &mut [u8]) -> Result<(), FrameError> {
-    if !width.is_multiple_of(2) || stride < 2 * width || out.len() != width * height * 3 {
-        return Err(FrameError::Length);
-    }
-    if height > 0 && src.len() < stride * (height - 1) + 2 * width {
-        return Err(FrameError::Undecodable);
-    }
+    check_rgb_len((width, height), out)?;
+    check_yuyv(src, width, height, stride)?;
     for (y, row_out) in out.chunks_exact_mut(width * 3).enumerate() {
         let row = &src[y * stride..y * stride + 2 * width];
         for (q, o) in row.as_chunks::<4>().0.iter().zip(row_out.as_chunks_mut::<6>().0) {
@@ -45,12 +41,8 @@ pub fn yuyv_to_rgb(src: &[u8], width: usize, height: usize, stride: usize, out: 
 pub fn yuyv_to_square(src: &[u8], stride: usize, g: &Geometry, out: &mut [u8]) -> Result<(), FrameError> {
     let (w, h) = g.src;
     let n = g.side;
-    if !w.is_multiple_of(2) || stride < 2 * w || out.len() != n * n * 3 {
-        return Err(FrameError::Length);
-    }
-    if h > 0 && src.len() < stride * (h - 1) + 2 * w {
-        return Err(FrameError::Undecodable);
-    }
+    check_rgb_len((n, n), out)?;
+    check_yuyv(src, w, h, stride)?;
     let taps = area_taps(g.crop_side, n);
     // per output column: luma taps over pixels, chroma taps over pixel pairs (as luma taps
     // applied to the pair each pixel belongs to)
@@ -91,6 +83,18 @@ pub fn yuyv_to_square(src: &[u8], stride: usize, g: &Geometry, out: &mut [u8]) -
     Ok(())
 }
 
+/// A YUYV buffer of `width × height` with rows `stride` bytes apart: even width and a stride
+/// that holds a row (`Length`, the caller's shapes), and enough bytes (`Undecodable`, the data).
+fn check_yuyv(src: &[u8], width: usize, height: usize, stride: usize) -> Result<(), FrameError> {
+    if !width.is_multiple_of(2) || stride < 2 * width {
+        return Err(FrameError::Length);
+    }
+    if height > 0 && src.len() < stride * (height - 1) + 2 * width {
+        return Err(FrameError::Undecodable);
+    }
+    Ok(())
+}
+
 fn clamp8(v: i32) -> u8 {
     v.clamp(0, 255) as u8
 }
@@ -119,9 +123,7 @@ pub fn rgb_to_yuyv(rgb: &[u8], width: usize, height: usize) -> Vec<u8> {
 /// size the stream promised. Cameras' MJPEG without Huffman tables decodes too (the standard
 /// tables are filled in). Greyscale JPEG is expanded to RGB.
 pub fn decode_jpeg(data: &[u8], width: usize, height: usize, out: &mut [u8]) -> Result<(), FrameError> {
-    if out.len() != width * height * 3 {
-        return Err(FrameError::Length);
-    }
+    check_rgb_len((width, height), out)?;
     let dec = JpegDecoder::new(Cursor::new(data)).map_err(|_| FrameError::Undecodable)?;
     let (w, h) = dec.dimensions();
     if (w as usize, h as usize) != (width, height) {

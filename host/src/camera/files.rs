@@ -9,7 +9,7 @@ use image::codecs::gif::GifDecoder;
 use image::codecs::png::PngDecoder;
 use image::codecs::webp::WebPDecoder;
 use image::{AnimationDecoder, Frames};
-use ltm_core::frame::{FrameError, FrameInfo, FrameSource};
+use ltm_core::frame::{FrameError, FrameInfo, FrameSource, check_rgb_len};
 
 /// Frames from a folder of `.png` / `.jpg` / `.jpeg` files, in name order; capture times are
 /// `seq · period`. Every file must have the first file's size.
@@ -76,9 +76,7 @@ impl FrameSource for DirSource {
 
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size;
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
+        check_rgb_len((w, h), rgb)?;
         let Some(path) = self.files.get(self.next) else {
             self.detail.clear();
             return Err(FrameError::End);
@@ -187,9 +185,7 @@ impl FrameSource for AnimSource {
 
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size;
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
+        check_rgb_len((w, h), rgb)?;
         if self.done {
             return Err(FrameError::End);
         }

@@ -2,7 +2,7 @@
 //! actions, so `host run --source sim:…` runs the code a real camera and arm run.
 
 use anyhow::Result;
-use ltm_core::frame::{FrameError, FrameInfo, FrameSource};
+use ltm_core::frame::{FrameError, FrameInfo, FrameSource, check_rgb_len};
 use ltm_sim::env::CONTROL_DT;
 use ltm_sim::render::{camera_id, camera_index};
 use ltm_sim::{CAMERAS, Camera, Env, Frame, Renderer, Status, Task};
@@ -83,9 +83,7 @@ impl FrameSource for SimRig {
     /// frame again, with the same sequence number. An episode that has ended has no frames.
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size();
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
+        check_rgb_len((w, h), rgb)?;
         if self.env.status().is_done() {
             return Err(FrameError::End);
         }

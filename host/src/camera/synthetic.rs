@@ -2,7 +2,7 @@
 //! at a fixed rate, with scripted faults (unplugged for a while, a frame delivered twice, a
 //! frame captured long ago).
 
-use ltm_core::frame::{FrameError, FrameInfo, FrameSource};
+use ltm_core::frame::{FrameError, FrameInfo, FrameSource, check_rgb_len};
 
 /// A scripted fault at a frame index (counted over delivered frames and failed calls alike).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,9 +86,7 @@ impl FrameSource for SyntheticSource {
 
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size;
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
+        check_rgb_len((w, h), rgb)?;
         let call = self.call;
         self.call += 1;
         if self.unplugged > 0 || self.needs_recover {

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use linuxvideo::format::{PixFormat, PixelFormat};
 use linuxvideo::stream::ReadStream;
 use linuxvideo::{BufType, Device, Fract};
-use ltm_core::frame::{FrameError, FrameInfo, FrameSource};
+use ltm_core::frame::{FrameError, FrameInfo, FrameSource, check_rgb_len};
 
 use super::convert::{decode_jpeg, yuyv_to_rgb, yuyv_to_square};
 use super::monotonic_us;
@@ -212,9 +212,7 @@ impl FrameSource for V4l2Source {
 
     fn next_frame(&mut self, rgb: &mut [u8]) -> Result<FrameInfo, FrameError> {
         let (w, h) = self.size;
-        if rgb.len() != w * h * 3 {
-            return Err(FrameError::Length);
-        }
+        check_rgb_len((w, h), rgb)?;
         let stride = self.stride;
         self.dequeue(|fourcc, data| {
             if fourcc == PixelFormat::YUYV {
@@ -230,8 +228,8 @@ impl FrameSource for V4l2Source {
             return None;
         }
         let g = Geometry::new(self.size.0, self.size.1, side)?;
-        if rgb.len() != side * side * 3 {
-            return Some(Err(FrameError::Length));
+        if let Err(e) = check_rgb_len((side, side), rgb) {
+            return Some(Err(e));
         }
         let stride = self.stride;
         Some(self.dequeue(|_, data| yuyv_to_square(data, stride, &g, rgb)))

@@ -144,17 +144,7 @@ impl Policy for RemotePolicy {
             e.str("seed").int(i64::try_from(self.seed).context("seed")?);
             if calibrated {
                 let cam = camera_of(env.data(), camera_id(env.model(), self.camera)?, frame.width, frame.height)?;
-                let p = ltm_sim::ltm_h::pinhole(&cam)?;
-                let k = [p.fx, 0.0, p.cx, 0.0, p.fy, p.cy, 0.0, 0.0, 1.0];
-                let r = p.world_from_cv;
-                let mut t = [0.0f32; 16];
-                for row in 0..3 {
-                    for col in 0..3 {
-                        t[row * 4 + col] = r.col(col)[row];
-                    }
-                    t[row * 4 + 3] = p.position[row];
-                }
-                t[15] = 1.0;
+                let (k, t) = crate::calib::camera_keys(&ltm_sim::ltm_h::pinhole(&cam)?);
                 e.str("camera_K");
                 wire::put_f32(&mut e, &[3, 3], &k);
                 e.str("world_from_camera");
