@@ -64,8 +64,15 @@ class Block(nn.Module):
 
 
 class VitT(nn.Module):
-    def __init__(self, image=C.PROFILE_64, patch=8, dim=192, depth=6, heads=3):
+    """LTM-S's System 1 (paper §3): [y(i,i+k), x_i, x_(i+j)] -> [dx, dy, dz, grip] in [-1, 1].
+
+    `grip_logit`: the grip output is tanh(z / 2) = 2 sigmoid(z) - 1 of a logit z trained as a
+    class (open / closed, `train_vit.py`); `raw` gives the pre-activation [dx, dy, dz, z]."""
+
+    def __init__(self, image=C.PROFILE_64, patch=8, dim=192, depth=6, heads=3, grip_logit=False):
         super().__init__()
+        self.config = {"arch": "vit_t", "image": image, "patch": patch, "dim": dim, "depth": depth, "heads": heads,
+                       "grip_logit": grip_logit}
         self.patch = nn.Conv2d(C.VIT_IN_CHANNELS, dim, patch, stride=patch)
         n = (image // patch) ** 2
         self.cls = nn.Parameter(torch.zeros(1, 1, dim))
@@ -73,8 +80,9 @@ class VitT(nn.Module):
         self.blocks = nn.Sequential(*[Block(dim, heads) for _ in range(depth)])
         self.norm = nn.LayerNorm(dim)
         self.head = nn.Linear(dim, C.ACTION_DIM)
+        self.register_buffer("out_scale", torch.tensor([1.0, 1.0, 1.0, 0.5 if grip_logit else 1.0]), persistent=False)
 
-    def forward(self, obs):
+    def raw(self, obs):
         # the patch embedding stays in fp32: under CPU bf16 autocast this stride = kernel conv
         # computed something else than in fp32 (patch output max 1.1 vs 2.9 on the same
         # weights), so a model trained that way failed in the fp32 ONNX export
@@ -82,7 +90,18 @@ class VitT(nn.Module):
             x = self.patch(obs.float()).flatten(2).transpose(1, 2)
         x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.pos
         x = self.norm(self.blocks(x))
-        return torch.tanh(self.head(x[:, 0]))
+        return self.head(x[:, 0])
+
+    def forward(self, obs):
+        return torch.tanh(self.raw(obs) * self.out_scale)
+
+
+def make_vit(config=None, image=C.PROFILE_64):
+    """A ViT-T from a checkpoint's `config` (checkpoints before it: today's defaults)."""
+    c = dict(config or {})
+    c.pop("arch", None)
+    c.setdefault("image", image)
+    return VitT(**c)
 
 
 def n_params(m):

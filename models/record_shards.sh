@@ -3,20 +3,27 @@
 # (models/shard_data.py), deleting the episode folders once packed: the disk holds one chunk of
 # raw episodes at a time, and a running `train_motion.py` picks each new shard up by itself.
 #
-#   bash models/record_shards.sh FIRST_SEED END_SEED [CHUNK] [OUT]
+#   bash models/record_shards.sh [--system1] FIRST_SEED END_SEED [CHUNK] [OUT]
 #   bash models/record_shards.sh 200 340            # 140 seeds x 36 = 5,040 episodes, ~9 min of one core
+#   bash models/record_shards.sh --system1 600 740  # the ViT-T's shards (every 2nd step), data/s1/train
 #
 # Never record the validation seeds 50-53 or the grid seeds 100-124 into a training root.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-first=$1 end=$2 chunk=${3:-30} out=${4:-$here/data/shards/train}
+record=() pack=() default_out=$here/data/shards/train
+if [ "${1:-}" = --system1 ]; then
+  # System 1 sees x_(i+j) at every step of the window: frames every 2 steps, every frame kept
+  record=(--frame-stride 2) pack=(--system1) default_out=$here/data/s1/train
+  shift
+fi
+first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}
 host="$here/../target/release/host"
 [ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
 for ((s = first; s < end; s += chunk)); do
   e=$(( s + chunk < end ? s + chunk : end ))
   if (( s < 125 && e > 50 )); then echo "seeds $s..$e overlap the validation (50-53) or grid (100-124) seeds" >&2; exit 1; fi
   raw="$here/data/raw_$s"
-  "$host" sim record --out "$raw" --seeds "$s..$e" > "$raw.log" 2>&1
-  "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$out" --delete-episodes
+  "$host" sim record --out "$raw" --seeds "$s..$e" "${record[@]}" > "$raw.log" 2>&1
+  "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$out" --delete-episodes "${pack[@]}"
   rm -rf "$raw"
 done

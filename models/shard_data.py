@@ -22,6 +22,21 @@ Shard layout (`<out>/shard_<first-episode-hash>/`):
   grip.npy   uint8   [N, H, W]     1 on the gripper's pixels (hand, fingers)
   task.npy   int32   [N]           index into meta.json `tasks`
   meta.json  {size, k_frames, motion_range, tasks: [[caption, ...], ...], episodes: [...], seeds}
+
+System 1's shards (`--system1`, for train_vit.py; issue 20): every frame of every episode, since
+the ViT-T's x_(i+j) runs over the whole window, and the action of every control step:
+  rgb.npy       uint8   [F, H, W, 3]   every frame
+  flow.npy      float16 [F, 2, H, W]   y(t, t+k), model space (in a relabelled episode the expert's
+                                       motion from the visited state)
+  step.npy      int32   [F]            control step of the frame
+  episode.npy   int32   [F]            episode of the frame (index into meta.json `episodes`)
+  actions.npy   float32 [A, 4]         the action to imitate at every step (the expert's; in a
+                                       relabelled episode the shadow expert's, expert_actions.npy)
+  act_start.npy int64   [E]            first row of each episode's actions
+  ep_start.npy  int64   [E]            first frame of each episode
+  ep_task.npy   int32   [E]            task of each episode (index into meta.json `task_names`)
+  meta.json  {kind: system1, size, k_frames, frame_stride, motion_range, task_names, episodes,
+              relabelled, seeds, frames}
 """
 import argparse
 import hashlib
@@ -59,8 +74,8 @@ def episode_pairs(d, k_frames_expected=None):
     return rgb[keep], tgt[keep].astype(np.float16), prv[keep].astype(np.float16), grip, meta
 
 
-def write_shard(out, group):
-    """Writes one shard from a list of episode folders; returns its folder (or None if empty)."""
+def pack_system2(group):
+    """System 2's arrays and meta of one shard (layout above), or None if no episode is kept."""
     rgbs, tgts, prvs, grips, tasks = [], [], [], [], []
     task_names, captions, names, seeds, k_frames = [], [], [], [], None
     for d in group:
@@ -78,23 +93,72 @@ def write_shard(out, group):
         names.append(str(d)), seeds.append(int(meta["seed"]))
     if not rgbs:
         return None
-    h = hashlib.sha1("\n".join(names).encode()).hexdigest()[:12]
+    arrays = {"rgb": np.concatenate(rgbs), "target": np.concatenate(tgts), "prev": np.concatenate(prvs),
+              "grip": np.concatenate(grips), "task": np.concatenate(tasks)}
+    meta = {"size": int(rgbs[0].shape[1]), "k_frames": k_frames, "motion_range": C.MOTION_RANGE,
+            "tasks": captions, "task_names": task_names, "episodes": names, "seeds": sorted(set(seeds)),
+            "pairs": int(sum(len(r) for r in rgbs))}
+    return arrays, meta
+
+
+def pack_system1(group):
+    """System 1's arrays and meta of one shard (`--system1`, layout in the module docstring), or
+    None if no episode is kept. Every frame is kept (x_(i+j) runs over the whole window)."""
+    rgbs, flows, steps, eps, acts, act_start, ep_frames, tasks = [], [], [], [], [], [], [], []
+    names, seeds, task_names, relabelled, k_frames, stride, n_act, n_frames = [], [], [], [], None, None, 0, 0
+    for d in group:
+        meta = json.loads((d / "meta.json").read_text())
+        if not (meta.get("success", False) or meta.get("relabelled_from")):
+            continue
+        if abs(meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
+            raise ValueError(f"{d}: motion_range {meta['motion_range']} != contract {C.MOTION_RANGE}")
+        if k_frames is not None and (meta["k_frames"], meta["frame_stride"]) != (k_frames, stride):
+            raise ValueError(f"{d}: k_frames/frame_stride {meta['k_frames']}/{meta['frame_stride']} != {k_frames}/{stride} of the other episodes")
+        k_frames, stride = meta["k_frames"], meta["frame_stride"]
+        rgb = np.load(d / "rgb.npy")
+        flow = np.load(d / "flow.npy")
+        act = np.load(d / ("expert_actions.npy" if meta.get("relabelled_from") else "actions.npy")).astype(np.float32)
+        fs = np.asarray(meta["frame_steps"], np.int32)
+        if len(fs) != len(rgb) or flow.shape[0] != len(rgb):
+            raise ValueError(f"{d}: {len(rgb)} frames, {flow.shape[0]} motions, {len(fs)} frame steps")
+        if meta["task"] not in task_names:
+            task_names.append(meta["task"])
+        e = len(names)
+        rgbs.append(rgb), flows.append(((flow - 0.5) * 2).astype(np.float16)), steps.append(fs)
+        eps.append(np.full(len(rgb), e, np.int32)), acts.append(act)
+        act_start.append(n_act), ep_frames.append(n_frames), tasks.append(task_names.index(meta["task"]))
+        n_act += len(act)
+        n_frames += len(rgb)
+        names.append(str(d)), seeds.append(int(meta["seed"]))
+        relabelled.append(bool(meta.get("relabelled_from")))
+    if not rgbs:
+        return None
+    arrays = {"rgb": np.concatenate(rgbs), "flow": np.concatenate(flows), "step": np.concatenate(steps),
+              "episode": np.concatenate(eps), "actions": np.concatenate(acts),
+              "act_start": np.asarray(act_start, np.int64), "ep_start": np.asarray(ep_frames, np.int64),
+              "ep_task": np.asarray(tasks, np.int32)}
+    meta = {"kind": "system1", "size": int(rgbs[0].shape[1]), "k_frames": k_frames, "frame_stride": stride,
+            "motion_range": C.MOTION_RANGE, "task_names": task_names, "episodes": names,
+            "relabelled": relabelled, "seeds": sorted(set(seeds)), "frames": n_frames}
+    return arrays, meta
+
+
+def write_shard(out, group, pack=pack_system2):
+    """Writes one shard from a list of episode folders; returns its folder (or None if empty)."""
+    packed = pack(group)
+    if packed is None:
+        return None
+    arrays, meta = packed
+    h = hashlib.sha1("\n".join(meta["episodes"]).encode()).hexdigest()[:12]
     final = out / f"shard_{h}"
     if final.exists():
         return final
     tmp = out / f"shard_{h}.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    np.save(tmp / "rgb.npy", np.concatenate(rgbs))
-    np.save(tmp / "target.npy", np.concatenate(tgts))
-    np.save(tmp / "prev.npy", np.concatenate(prvs))
-    np.save(tmp / "grip.npy", np.concatenate(grips))
-    np.save(tmp / "task.npy", np.concatenate(tasks))
-    (tmp / "meta.json").write_text(json.dumps({
-        "size": int(rgbs[0].shape[1]), "k_frames": k_frames, "motion_range": C.MOTION_RANGE,
-        "tasks": captions, "task_names": task_names, "episodes": names, "seeds": sorted(set(seeds)),
-        "pairs": int(sum(len(r) for r in rgbs)),
-    }))
+    for k, v in arrays.items():
+        np.save(tmp / f"{k}.npy", v)
+    (tmp / "meta.json").write_text(json.dumps(meta))
     tmp.replace(final)
     return final
 
@@ -105,7 +169,9 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--episodes-per-shard", type=int, default=200)
     ap.add_argument("--delete-episodes", action="store_true", help="remove each episode folder once it is in a shard")
+    ap.add_argument("--system1", action="store_true", help="System 1's shards (every frame and the actions) instead of System 2's")
     a = ap.parse_args()
+    pack = pack_system1 if a.system1 else pack_system2
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     eps = ltm_data.episodes(a.data)
@@ -117,15 +183,16 @@ def main():
     n = 0
     for i in range(0, len(eps), a.episodes_per_shard):
         group = eps[i:i + a.episodes_per_shard]
-        s = write_shard(out, group)
+        s = write_shard(out, group, pack)
         if s is not None:
             m = json.loads((s / "meta.json").read_text())
-            n += m["pairs"]
-            print(f"{s.name}: {len(group)} episodes, {m['pairs']} pairs", flush=True)
+            count = m["frames"] if a.system1 else m["pairs"]
+            n += count
+            print(f"{s.name}: {len(group)} episodes, {count} {'frames' if a.system1 else 'pairs'}", flush=True)
         if a.delete_episodes:
             for d in group:
                 shutil.rmtree(d, ignore_errors=True)
-    print(f"{n} pairs in {out}", flush=True)
+    print(f"{n} {'frames' if a.system1 else 'pairs'} in {out}", flush=True)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,10 @@ class ShardPool:
     root of weight w is drawn w times as often as one under a root of weight 1 (e.g. DAgger shards,
     few but from the states the loop visits)."""
 
-    def __init__(self, roots):
+    def __init__(self, roots, first_weight=1.0):
+        self.first_weight = float(first_weight)
+        if not self.first_weight > 0:
+            raise SystemExit(f"--first-weight must be > 0, got {first_weight}")
         self.roots = []
         for r in str(roots).split(","):
             if not r:
@@ -73,11 +76,16 @@ class ShardPool:
                     raise SystemExit(f"{d}: motion_range {m['motion_range']} != contract {C.MOTION_RANGE}")
                 s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in ("rgb", "target", "prev", "grip", "task")}
                 s["meta"] = m
+                # an episode's first forecast: no previous motion (zero), the least-informed state
+                n = len(s["task"])
+                s["first"] = np.concatenate([np.flatnonzero(~np.asarray(s["prev"][i:i + 1024]).reshape(min(1024, n - i), -1).any(1)) + i
+                                             for i in range(0, n, 1024)]) if n else np.zeros(0, np.int64)
                 self.shards.append(s)
                 self.weights.append(weight)
                 self.names.add(d.name)
                 added += 1
         self.sizes = np.array([len(s["task"]) for s in self.shards])
+        self.firsts = np.array([len(s["first"]) for s in self.shards])
         self.side = self.shards[0]["meta"]["size"] if self.shards else None
         return added
 
@@ -93,17 +101,28 @@ class ShardPool:
         span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
         heavy = sum(int(s) for s, w in zip(self.sizes, self.weights) if w != 1.0)
         extra = f" ({heavy} of them weighted)" if heavy else ""
+        extra += f", {int(self.firsts.sum())} first forecasts (x{self.first_weight:g})"
         return f"{len(self.shards)} shards, {eps} episodes, {len(self)} pairs{extra}, {span}"
 
     def batch(self, n, rng, text_of):
         """(rgb [n,3,H,W] in [-1,1], prev [n,2,H,W], target [n,2,H,W], text [n,1,384], grip [n,H,W])."""
-        p = self.sizes * np.array(self.weights)
+        fw = self.first_weight
+        mass = self.sizes + (fw - 1.0) * self.firsts  # a first pair counts fw times
+        p = mass * np.array(self.weights)
         p = p / p.sum()
         which = rng.choice(len(self.shards), size=n, p=p)
         rgb, tgt, prev, grip, text = [], [], [], [], []
         for si in which:
             s = self.shards[si]
-            i = int(rng.integers(len(s["task"])))
+            nf = len(s["first"])
+            if nf and rng.random() < fw * nf / mass[si]:
+                i = int(s["first"][int(rng.integers(nf))])
+            else:  # any other pair (rejecting the first ones, few)
+                while True:
+                    i = int(rng.integers(len(s["task"])))
+                    k = int(np.searchsorted(s["first"], i))
+                    if nf == len(s["task"]) or k == nf or s["first"][k] != i:
+                        break
             rgb.append(s["rgb"][i]), tgt.append(s["target"][i]), prev.append(s["prev"][i]), grip.append(s["grip"][i])
             caps = s["meta"]["tasks"][int(s["task"][i])]
             text.append(text_of[caps[int(rng.integers(len(caps)))]])
@@ -193,6 +212,10 @@ def main():
     ap.add_argument("--ema", type=float, default=0.999)
     ap.add_argument("--moving-weight", type=float, default=5.0)
     ap.add_argument("--moving-threshold-px", type=float, default=0.5)
+    ap.add_argument("--first-weight", type=float, default=1.0,
+                    help="draw an episode's first-forecast pairs (zero previous motion) this many times as often")
+    ap.add_argument("--grip-weight", type=float, default=0.0,
+                    help="extra loss weight on the gripper's pixels (hand and fingers): LTM-H's grip follows their forecast")
     ap.add_argument("--prev-short", type=float, default=0.25)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--ckpt-minutes", type=float, default=10.0)
@@ -238,7 +261,7 @@ def main():
 
     import text_encoder
 
-    pool, val = ShardPool(a.shards), ShardPool(a.val_shards)
+    pool, val = ShardPool(a.shards, a.first_weight), ShardPool(a.val_shards)
     side = pool.side
     caps = sorted(set(pool.captions()) | set(val.captions()))
     text_of = dict(zip(caps, text_encoder.embed(caps)))
@@ -277,7 +300,7 @@ def main():
         if it >= cool_at:
             lr *= 0.5 * (1 + math.cos(math.pi * (it - cool_at) / max(1, a.iters - cool_at)))
         T.set_lr(opt, lr)
-        rgb, prev, x0, text, _ = pool.batch(a.batch, rng, text_of)
+        rgb, prev, x0, text, grip = pool.batch(a.batch, rng, text_of)
         prev = corrupt_prev(prev, rng, a.prev_short)
         n = torch.from_numpy(rng.integers(len(ts), size=a.batch))
         t = ts[n]
@@ -287,6 +310,8 @@ def main():
         xt = torch.where(first, eps, at.sqrt() * x0 * S + (1 - at).sqrt() * eps)
         moving = (x0 * px).pow(2).sum(1, keepdim=True).sqrt() > a.moving_threshold_px
         w = 1.0 + a.moving_weight * moving.float()
+        if a.grip_weight:
+            w = w + a.grip_weight * grip.unsqueeze(1).float()
         v = model(torch.cat([xt, rgb, prev * S], 1), t, text)
         x0_hat = (at.sqrt() * xt - (1 - at).sqrt() * v) / S
         loss = robust_epe(x0_hat, x0, w, px)

@@ -1,0 +1,260 @@
+"""Trains LTM-S's System 1, the ViT-T (issue 20), on System-1 shards (`shard_data.py --system1`).
+
+Input, as the loop gives it (paper eq. 3): [y(i, i+k), x_i, x_(i+j)], y the simulator's exact
+motion of the expert's next k steps from x_i (in a relabelled DAgger episode the shadow expert's
+motion from the visited state), j a frame of the k-step window after i. Target: the action to
+imitate at x_(i+j)'s step (the expert's; in a relabelled episode the shadow expert's).
+
+Objective: a Huber loss (`--huber`) on dx, dy, dz after the tanh, and the grip as a class
+(closed = grip > 0): binary cross-entropy on a logit z whose exported output is tanh(z / 2)
+(`ltm_nets.VitT(grip_logit=True)`), so the ONNX contract `obs -> [dx, dy, dz, grip]` in [-1, 1]
+is today's. AdamW, constant learning rate after a warm-up with a cosine cool-down over the last
+`--cooldown` fraction of `--iters`; EMA weights are kept, validated and exported.
+
+Data: every shard under `--shards` (comma-separated, each optionally `folder:weight`),
+memory-mapped and rescanned every `--rescan-every` iterations, so memory stays bounded by the
+page cache and shards recorded while training runs join it. Validation: `--val` pairs from
+`--val-shards` (the expert's validation seeds), drawn once.
+
+Run:  models/.venv/bin/python models/train_vit.py --shards models/data/s1/train \\
+          --val-shards models/data/s1/val --out models/runs/vit --threads 1
+Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
+`--stop-after-minutes`; `--resume out/ckpt.pt` continues where it stopped.
+"""
+import argparse
+import json
+import math
+import pathlib
+import time
+
+import numpy as np
+import torch
+
+import ltm_contract as C
+import ltm_nets as N
+import ltm_train as T
+
+
+class FramePool:
+    """(obs, action) pairs from memory-mapped System-1 shards; `rescan()` adds new shards."""
+
+    KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
+
+    def __init__(self, roots):
+        self.roots = []
+        for r in str(roots).split(","):
+            if not r:
+                continue
+            path, _, w = r.partition(":")
+            try:
+                weight = float(w) if w else 1.0
+            except ValueError:
+                raise SystemExit(f"shard root {r!r}: weight {w!r} is not a number") from None
+            if not weight > 0:
+                raise SystemExit(f"shard root {r!r}: weight must be > 0")
+            self.roots.append((pathlib.Path(path), weight))
+        self.shards, self.names, self.weights = [], set(), []
+        self.k_frames = None
+        self.rescan()
+        if not self.shards:
+            raise SystemExit(f"no System-1 shards under {roots} (write some with models/shard_data.py --system1)")
+
+    def rescan(self):
+        added = 0
+        for r, weight in self.roots:
+            for d in sorted(r.glob("shard_*")):
+                if d.name.endswith(".partial") or d.name in self.names or not (d / "meta.json").exists():
+                    continue
+                m = json.loads((d / "meta.json").read_text())
+                if m.get("kind") != "system1":
+                    raise SystemExit(f"{d}: not a System-1 shard (write it with shard_data.py --system1)")
+                if abs(m["motion_range"] - C.MOTION_RANGE) > 1e-6:
+                    raise SystemExit(f"{d}: motion_range {m['motion_range']} != contract {C.MOTION_RANGE}")
+                if self.k_frames is not None and m["k_frames"] != self.k_frames:
+                    raise SystemExit(f"{d}: k_frames {m['k_frames']} != {self.k_frames} of the other shards")
+                self.k_frames = m["k_frames"]
+                s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in self.KEYS}
+                s["meta"] = m
+                # small per-frame arrays in memory: the sampler reads them every pair
+                for k in ("step", "episode", "act_start", "ep_start"):
+                    s[k] = np.asarray(s[k])
+                n_act = np.diff(np.append(s["act_start"], len(s["actions"])))
+                ep_end = np.append(s["ep_start"][1:], len(s["step"]))
+                s["ep_end"], s["n_act"] = ep_end, n_act
+                self.shards.append(s)
+                self.weights.append(weight)
+                self.names.add(d.name)
+                added += 1
+        self.sizes = np.array([len(s["step"]) for s in self.shards])
+        return added
+
+    def describe(self):
+        eps = sum(len(s["meta"]["episodes"]) for s in self.shards)
+        relab = sum(sum(s["meta"]["relabelled"]) for s in self.shards)
+        seeds = sorted({x for s in self.shards for x in s["meta"]["seeds"]})
+        span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
+        return f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled), {int(self.sizes.sum())} frames, {span}"
+
+    def pair(self, s, rng):
+        """(frame i, frame i+j, action row) of one random pair of shard s."""
+        while True:
+            i = int(rng.integers(len(s["step"])))
+            e = int(s["episode"][i])
+            j = int(rng.integers(self.k_frames))
+            ij = i + j
+            if ij < s["ep_end"][e] and s["step"][ij] < s["n_act"][e]:
+                return i, ij, int(s["act_start"][e] + s["step"][ij])
+
+    def batch(self, n, rng):
+        """obs [n, 8, H, W] ([y, x_i, x_(i+j)] in [-1, 1]) and actions [n, 4]."""
+        p = self.sizes * np.array(self.weights)
+        which = rng.choice(len(self.shards), size=n, p=p / p.sum())
+        obs, act = [], []
+        for si in which:
+            s = self.shards[si]
+            i, ij, a = self.pair(s, rng)
+            x0 = s["rgb"][i].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
+            x1 = s["rgb"][ij].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
+            obs.append(np.concatenate([s["flow"][i].astype(np.float32), x0, x1], 0))
+            act.append(s["actions"][a])
+        return torch.from_numpy(np.stack(obs)), torch.from_numpy(np.stack(act).astype(np.float32))
+
+
+def losses(raw, act, huber):
+    """(translation Huber, grip BCE) of pre-activations `raw` [n, 4] against actions [n, 4]."""
+    trans = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), act[:, :3], delta=huber)
+    grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], (act[:, 3] > 0).float())
+    return trans, grip
+
+
+@torch.no_grad()
+def metrics(model, obs, act, huber, chunk=128):
+    """Held-out numbers: translation Huber and MSE, the angle between predicted and true (dx, dy,
+    dz) where the true one moves, grip accuracy, and the action MSE of the exported output."""
+    model.eval()
+    raw = torch.cat([model.raw(obs[i:i + chunk]) for i in range(0, len(obs), chunk)])
+    model.train()
+    out = torch.tanh(raw * model.out_scale)
+    trans, grip = losses(raw, act, huber)
+    p, t = out[:, :3], act[:, :3]
+    moving = t.norm(dim=1) > 0.05
+    cos = (p[moving] * t[moving]).sum(1) / (p[moving].norm(dim=1) * t[moving].norm(dim=1)).clamp_min(1e-8)
+    ang = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+    return {"val_trans_huber": float(trans), "val_grip_bce": float(grip),
+            "val_trans_mse": float(((p - t) ** 2).mean()),
+            "val_angle_median_deg": float(ang.median()) if len(ang) else math.nan,
+            "val_grip_acc": float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()),
+            "val_mse": float(((out - act) ** 2).mean())}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--shards", required=True)
+    ap.add_argument("--val-shards", required=True)
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "runs" / "vit"))
+    ap.add_argument("--patch", type=int, default=8)
+    ap.add_argument("--dim", type=int, default=192)
+    ap.add_argument("--depth", type=int, default=6)
+    ap.add_argument("--heads", type=int, default=3)
+    ap.add_argument("--iters", type=int, default=100000)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=5e-4)
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--cooldown", type=float, default=0.1, help="fraction of --iters of cosine decay at the end")
+    ap.add_argument("--ema", type=float, default=0.999)
+    ap.add_argument("--huber", type=float, default=0.1, help="Huber delta of the translation loss (action units)")
+    ap.add_argument("--grip-weight", type=float, default=0.5, help="weight of the grip BCE against the translation loss")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--ckpt-minutes", type=float, default=10.0)
+    ap.add_argument("--rescan-every", type=int, default=500)
+    ap.add_argument("--val", type=int, default=1024, help="held-out pairs for the metrics")
+    ap.add_argument("--val-every", type=int, default=500)
+    ap.add_argument("--resume", default=None)
+    ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fresh optimiser, iteration 0)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--stop-after-minutes", type=float, default=None, help="checkpoint and exit after this long")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    rng = np.random.default_rng(a.seed)
+    out = pathlib.Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    pool, val_pool = FramePool(a.shards), FramePool(a.val_shards)
+    if val_pool.k_frames != pool.k_frames:
+        raise SystemExit(f"--val-shards k_frames {val_pool.k_frames} != --shards {pool.k_frames}")
+    print(f"train: {pool.describe()}\nval:   {val_pool.describe()}", flush=True)
+    side = pool.shards[0]["meta"]["size"]
+    config = {"image": side, "patch": a.patch, "dim": a.dim, "depth": a.depth, "heads": a.heads, "grip_logit": True}
+    model = N.make_vit(config)
+    ema = N.make_vit(config)
+    start, log, opt_state = 0, [], None
+    if a.resume or a.init:
+        ck = torch.load(a.resume or a.init, map_location="cpu")
+        if ck.get("config", {}) and {k: v for k, v in ck["config"].items() if k != "arch"} != config:
+            raise SystemExit(f"{a.resume or a.init}: a ViT-T of {ck['config']}, asked for {config}")
+        model.load_state_dict(T.float_weights(ck))
+        ema.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
+        if a.resume:
+            start, log, opt_state = ck.get("iter", 0), ck.get("log", []), ck.get("opt")
+            print(f"resumed at {start} from {a.resume}", flush=True)
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.05)
+    warm_from = 0
+    if opt_state:
+        opt.load_state_dict(opt_state)
+    elif start:
+        warm_from = start  # resumed without optimiser state: warm up again
+    print(f"model: {N.n_params(model):,} params, {config}", flush=True)
+
+    vo, va = val_pool.batch(a.val, np.random.default_rng(12345))
+
+    def checkpoint(it):
+        rec = {"iter": it, "wall_s": wall0 + time.time() - t_start, **metrics(ema, vo, va, a.huber)}
+        log.append(rec)
+        T.save_checkpoint(out, {"model": model.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
+                                "iter": it, "log": log, "args": vars(a), "config": model.config}, log)
+        print(f"checkpoint at {it}: " + ", ".join(f"{k} {v:.4f}" for k, v in rec.items() if k not in ("iter",)),
+              flush=True)
+
+    wall0 = next((r["wall_s"] for r in reversed(log) if "wall_s" in r), 0.0)
+    t_start = last_ck = t_rate = time.time()
+    seen, it = 0, start
+    stop = False
+    for it in range(start, a.iters):
+        cool_at = int(a.iters * (1 - a.cooldown))
+        lr = a.lr * min(1.0, (it - warm_from + 1) / a.warmup)
+        if it >= cool_at:
+            lr *= 0.5 * (1 + math.cos(math.pi * (it - cool_at) / max(1, a.iters - cool_at)))
+        T.set_lr(opt, lr)
+        obs, act = pool.batch(a.batch, rng)
+        trans, grip = losses(model.raw(obs), act, a.huber)
+        loss = trans + a.grip_weight * grip
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        gn = torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        with torch.no_grad():
+            d = min(a.ema, (1 + it) / (10 + it))
+            for pe, pm in zip(ema.parameters(), model.parameters()):
+                pe.mul_(d).add_(pm.detach(), alpha=1 - d)
+        seen += a.batch
+        if it % 50 == 0:
+            rate = seen / max(1e-9, time.time() - t_rate)
+            seen, t_rate = 0, time.time()
+            print(f"it {it} trans {trans.item():.4f} grip {grip.item():.4f} gnorm {float(gn):.2f} lr {lr:.2e} "
+                  f"{rate:.1f} samples/s", flush=True)
+        if (it + 1) % a.rescan_every == 0 and pool.rescan():
+            print(f"train: {pool.describe()}", flush=True)
+        stop = a.stop_after_minutes is not None and time.time() - t_start > 60 * a.stop_after_minutes
+        if (it + 1) % a.val_every == 0 or time.time() - last_ck > 60 * a.ckpt_minutes or it + 1 == a.iters or stop:
+            checkpoint(it + 1)
+            last_ck = time.time()
+        if stop:
+            print(f"stopped after {a.stop_after_minutes} minutes at {it + 1}", flush=True)
+            break
+
+
+if __name__ == "__main__":
+    main()
