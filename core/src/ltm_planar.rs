@@ -14,8 +14,12 @@
 //!    end effector parallel to the table (the single-plane assumption): that point is the
 //!    subgoal. A motion below `min_motion_px`, a ray parallel to the plane or a subgoal behind
 //!    the camera hold the hand; a subgoal further than `max_step_m` is pulled in to that
-//!    distance. The hand therefore moves in its own horizontal plane: height changes are not
-//!    observable from one image without depth, which is the price of the assumption.
+//!    distance. That is [`Lift::Horizontal`]: the hand moves in its own horizontal plane.
+//!    The default, [`Lift::Scale`], reads the height change from the forecast itself: the
+//!    hand's depth is known (end effector + calibration), so the scale change of its moving
+//!    pixels (a similarity fit) says how much nearer or further it gets, and its moved pixel is
+//!    back-projected at that depth. [`Lift::MinNorm`] (the smallest displacement that explains
+//!    the image motion) is the fallback where the pixels show no scale.
 //! 3. **Grip.** Without segmentation the fingers cannot be told apart, so the grip follows what
 //!    is under the gripper: the ring of pixels from the gripper's radius out to
 //!    `carry_radius_m`. When the ring's median motion (over its moving pixels) goes with the
@@ -53,7 +57,20 @@ pub enum Lift {
     /// The smallest displacement whose (linearised) image motion is the forecast one: height
     /// changes where the camera sees them, split with the horizontal where it is ambiguous.
     MinNorm,
+    /// From the gripper's image translation *and* scale change: its depth is known (the end
+    /// effector's position and the calibration), an image scale `s` puts it at depth `z / s`
+    /// (a fronto-parallel patch), and its moved pixel back-projected at that depth is the
+    /// subgoal. Falls back to [`Lift::MinNorm`] where the moving pixels are too few or too
+    /// close together to show a scale.
+    Scale,
 }
+
+/// Least mean squared distance (px²) of the gripper's moving pixels from their centroid for a
+/// scale to be read from them.
+pub const MIN_SCALE_SPREAD_PX2: f32 = 1.0;
+
+/// The image scale change one forecast may show (and its inverse): beyond it the fit is noise.
+pub const MAX_SCALE: f32 = 1.5;
 
 /// The table-top calibration and tuning of LTM-planar.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,7 +127,7 @@ impl PlanarConfig {
             min_motion_px: 0.25,
             min_moving_pixels: 3,
             max_step_m: 0.3,
-            lift: Lift::MinNorm,
+            lift: Lift::Scale,
             horizon: DEFAULT_REPLAN_EVERY,
             action_scale: 0.01,
             gain: 1.0,
@@ -248,6 +265,63 @@ impl LtmPlanar {
     }
 }
 
+/// A similarity fit of a region's forecast motion: pixels `p` moved to `p + f` are
+/// `m' + s (p − m)`, least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ScaleFit {
+    /// Centroid of the moving pixels (px).
+    from: Vec2,
+    /// Centroid of where they go (px).
+    to: Vec2,
+    /// Image scale change.
+    scale: f32,
+    /// Root mean squared distance of the pixels from their centroid (px).
+    spread: f32,
+}
+
+impl LtmPlanar {
+    /// The similarity fit over the moving pixels within `r` of `c`; `None` when fewer than
+    /// `min_moving_pixels` move or they spread less than [`MIN_SCALE_SPREAD_PX2`].
+    fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32) -> Option<ScaleFit> {
+        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
+        let n = w * h;
+        let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
+        let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
+        let (mut k, mut sp, mut sq, mut spq, mut spp) = (0usize, Vec2::ZERO, Vec2::ZERO, 0.0f32, 0.0f32);
+        for row in lo(c.y - r)..hi(c.y + r, h) {
+            for col in lo(c.x - r)..hi(c.x + r, w) {
+                let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
+                if p.distance(c) > r {
+                    continue;
+                }
+                let i = row * w + col;
+                let f = Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
+                if f.length_squared() < self.cfg.min_motion_px * self.cfg.min_motion_px {
+                    continue;
+                }
+                // relative to c, so the sums stay small
+                let (a, b) = (p - c, p + f - c);
+                k += 1;
+                sp += a;
+                sq += b;
+                spq += a.dot(b);
+                spp += a.dot(a);
+            }
+        }
+        if k < self.cfg.min_moving_pixels {
+            return None;
+        }
+        let kf = k as f32;
+        let (mp, mq) = (sp / kf, sq / kf);
+        let var = spp / kf - mp.dot(mp);
+        if !(var >= MIN_SCALE_SPREAD_PX2) {
+            return None;
+        }
+        let scale = ((spq / kf - mp.dot(mq)) / var).clamp(1.0 / MAX_SCALE, MAX_SCALE);
+        Some(ScaleFit { from: mp + c, to: mq + c, scale, spread: libm::sqrtf(var) })
+    }
+}
+
 fn median(v: &mut [f32]) -> Option<f32> {
     if v.is_empty() {
         return None;
@@ -293,8 +367,24 @@ impl ActionMapper for LtmPlanar {
         let min = self.cfg.min_motion_px;
         let moving = m.length() >= min;
 
+        // a scale moves the hand too (towards or away from the camera) when it moves the
+        // region's edge by `min_motion_px`
+        let scaled = match self.cfg.lift {
+            Lift::Scale => self
+                .scale_fit(forecast, px, radius)
+                .filter(|f| moving || (f.to - f.from).length() >= min || (f.scale - 1.0).abs() * f.spread >= min),
+            _ => None,
+        };
+        let clamp = |step: Vec3| {
+            let len = step.length();
+            if len > self.cfg.max_step_m { step * (self.cfg.max_step_m / len) } else { step }
+        };
         // the end point's ray onto the plane through the hand, parallel to the table
-        let subgoal = if moving && self.cfg.lift == Lift::MinNorm {
+        let subgoal = if let Some(fit) = scaled {
+            // the end effector's pixel moves with the fit; its depth goes from z to z / s
+            let to = fit.to + (px - fit.from) * fit.scale;
+            ee + clamp(cam.unproject(to.x, to.y, depth / fit.scale) - ee)
+        } else if moving && self.cfg.lift != Lift::Horizontal {
             let xc = cam.to_cv(ee);
             let z = xc.z;
             // image motion per world displacement at the hand: [fx/z, 0, −fx x/z²; 0, fy/z, −fy y/z²] · R⁻¹
@@ -407,6 +497,49 @@ mod tests {
 
     fn obs(rgb: &[u8], ee: Vec3) -> Observation<'_> {
         Observation { rgb, depth: None, seg: None, ee: ee.to_array() }
+    }
+
+    /// The field of a patch within `r` px of `c` scaled by `s` about `c` and moved by `t`.
+    fn scaled(c: Vec2, r: f32, s: f32, t: Vec2) -> [f16; 2 * S * S] {
+        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
+        let mut f = [enc(0.0); 2 * S * S];
+        for p in 0..S * S {
+            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
+            if at.distance(c) <= r {
+                let m = (at - c) * (s - 1.0) + t;
+                f[p] = enc(m.x);
+                f[S * S + p] = enc(m.y);
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn a_growing_gripper_comes_closer_to_the_camera() {
+        let mut m = mapper();
+        assert_eq!(m.config().lift, Lift::Scale);
+        let rgb = [0u8; S * S * 3];
+        // hand 0.4 m below the camera; its image grows by 1.25 and moves (4, −2) px: it is
+        // then at depth 0.32 m, 0.08 m higher, at pixel (36, 30)
+        let ee = Vec3::new(0.0, 0.0, 0.4);
+        let c = Vec2::new(32.0, 32.0);
+        m.plan(&scaled(c, 5.0, 1.25, Vec2::new(4.0, -2.0)), &obs(&rgb, ee)).unwrap();
+        let want = Vec3::new(4.0 * 0.32 / 64.0, 2.0 * 0.32 / 64.0, 0.48);
+        let got = m.last_plan().unwrap().subgoal;
+        assert!((got - want).length() < 2e-3, "{got:?} vs {want:?}");
+        // shrinking: further away, lower
+        m.plan(&scaled(c, 5.0, 0.8, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
+        let got = m.last_plan().unwrap().subgoal;
+        assert!((got - Vec3::new(0.0, 0.0, 0.3)).length() < 2e-3, "{got:?}");
+        // a scale beyond MAX_SCALE is clamped to it (depth 0.4 / 1.5)
+        m.plan(&scaled(c, 5.0, 3.0, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
+        let got = m.last_plan().unwrap().subgoal;
+        assert!((got.z - (0.8 - 0.4 / MAX_SCALE)).abs() < 2e-3, "{got:?}");
+        // four pixels 0.7 px from the centre show no scale: the smallest displacement (here
+        // horizontal) of their median motion
+        m.plan(&scaled(c, 0.8, 2.0, Vec2::new(4.0, 0.0)), &obs(&rgb, ee)).unwrap();
+        let got = m.last_plan().unwrap().subgoal;
+        assert!((got - Vec3::new(4.0 * 0.4 / 64.0, 0.0, 0.4)).length() < 1e-4, "{got:?}");
     }
 
     #[test]
