@@ -229,8 +229,49 @@ def export_system2(a, out, rng, s):
     print("exported", files)
 
 
+def export_vit(a, out, rng, s, ck):
+    """A `train_vit.py` checkpoint: its EMA weights, its architecture, its own card."""
+    vit = N.make_vit(ck["config"], s)
+    vit.load_state_dict({k: v.float() for k, v in ck["ema"].items()})
+    vit.eval()
+    obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
+    name = a.name1
+    p = out / f"{name}.onnx"
+    export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
+    golden(p, {"obs": obs}, name, out)
+    register(out, vit_entry(name, s, params=N.n_params(vit)))
+    f = flops(vit, (torch.from_numpy(obs),))
+    c, ta = ck["config"], ck["args"]
+    val = [r for r in ck["log"] if "val_mse" in r]
+    last = val[-1] if val else {}
+    skip = {"out", "resume", "init", "threads", "stop_after_minutes", "ckpt_minutes", "rescan_every", "val_every"}
+    lines = [
+        f"- file: `{p.name}` (manifest role `system1`)",
+        f"- parameters: {N.n_params(vit):,}; FLOPs per call: {f / 1e9:.3f} GFLOP; patch {c['patch']}, width {c['dim']}, "
+        f"{c['depth']} layers, {c['heads']} heads; output tanh of [dx, dy, dz] and tanh(z/2) of the grip logit z",
+        f"- training (`models/train_vit.py`): {ck['iter']} iterations, batch {ta['batch']}, lr {ta['lr']} (cosine cool-down "
+        f"over the last {ta['cooldown']:g} of {ta['iters']}), fp32, EMA {ta['ema']} (exported); Huber (delta "
+        f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input [exact y(i,i+k), x_i, "
+        "x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
+        "the shadow expert's, with its motion from the visited x_i)",
+        f"- data: System-1 shards `{ta['shards']}`, validation `{ta['val_shards']}` (models/shard_data.py --system1)",
+        f"- validation ({ta['val']} held-out pairs, EMA weights): action MSE {last.get('val_mse', float('nan')):.4f}, "
+        f"median translation angle {last.get('val_angle_median_deg', float('nan')):.1f} deg, grip accuracy "
+        f"{last.get('val_grip_acc', float('nan')):.3f}",
+        "- command: `models/.venv/bin/python models/train_vit.py "
+        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in ta.items() if v is not None and k not in skip) + "`",
+        f"- training log: `{name}_training_log.json` (models/plot_vit_log.py draws it)",
+    ] + [f"- {x}" for x in a.lineage]
+    (out / f"{name}_training_log.json").write_text(json.dumps(ck["log"], indent=1))
+    lines += closed_loop_lines()
+    card(out / f"MODEL_CARD_{name}.md", f"System 1 ViT-T ({s}x{s})", lines)
+    print("exported", p)
+
+
 def export_system1(a, out, rng, s):
     ck = torch.load(a.system1, map_location="cpu")
+    if "ema" in ck:
+        return export_vit(a, out, rng, s, ck)
     vit = N.VitT(s)
     vit.load_state_dict(T.float_weights(ck))
     vit.eval()

@@ -314,7 +314,7 @@ impl LtmPlanar {
         let kf = k as f32;
         let (mp, mq) = (sp / kf, sq / kf);
         let var = spp / kf - mp.dot(mp);
-        if !(var >= MIN_SCALE_SPREAD_PX2) {
+        if var.is_nan() || var < MIN_SCALE_SPREAD_PX2 {
             return None;
         }
         let scale = ((spq / kf - mp.dot(mq)) / var).clamp(1.0 / MAX_SCALE, MAX_SCALE);
