@@ -70,7 +70,7 @@ pub enum Lift {
 pub const MIN_SCALE_SPREAD_PX2: f32 = 1.0;
 
 /// The image scale change one forecast may show (and its inverse): beyond it the fit is noise.
-pub const MAX_SCALE: f32 = 1.5;
+pub const MAX_SCALE: f32 = 1.25;
 
 /// The table-top calibration and tuning of LTM-planar.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -280,9 +280,12 @@ struct ScaleFit {
 }
 
 impl LtmPlanar {
-    /// The similarity fit over the moving pixels within `r` of `c`; `None` when fewer than
-    /// `min_moving_pixels` move or they spread less than [`MIN_SCALE_SPREAD_PX2`].
-    fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32) -> Option<ScaleFit> {
+    /// The similarity fit over the moving pixels within `r` of `c` that go with the region's
+    /// median motion `m` (within what a scale up to [`MAX_SCALE`] adds, plus a pixel and a
+    /// quarter of `m`: what else moves there, a door the hand pushes, is left out); `None` when
+    /// fewer than `min_moving_pixels` are left or they spread less than [`MIN_SCALE_SPREAD_PX2`].
+    fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32, m: Vec2) -> Option<ScaleFit> {
+        let tol = 1.0 + (MAX_SCALE - 1.0) * r + 0.25 * m.length();
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
         let n = w * h;
         let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
@@ -296,7 +299,7 @@ impl LtmPlanar {
                 }
                 let i = row * w + col;
                 let f = Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
-                if f.length_squared() < self.cfg.min_motion_px * self.cfg.min_motion_px {
+                if f.length_squared() < self.cfg.min_motion_px * self.cfg.min_motion_px || f.distance(m) > tol {
                     continue;
                 }
                 // relative to c, so the sums stay small
@@ -371,7 +374,7 @@ impl ActionMapper for LtmPlanar {
         // region's edge by `min_motion_px`
         let scaled = match self.cfg.lift {
             Lift::Scale => self
-                .scale_fit(forecast, px, radius)
+                .scale_fit(forecast, px, radius, m)
                 .filter(|f| moving || (f.to - f.from).length() >= min || (f.scale - 1.0).abs() * f.spread >= min),
             _ => None,
         };
@@ -531,8 +534,8 @@ mod tests {
         m.plan(&scaled(c, 5.0, 0.8, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
         let got = m.last_plan().unwrap().subgoal;
         assert!((got - Vec3::new(0.0, 0.0, 0.3)).length() < 2e-3, "{got:?}");
-        // a scale beyond MAX_SCALE is clamped to it (depth 0.4 / 1.5)
-        m.plan(&scaled(c, 5.0, 3.0, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
+        // a scale beyond MAX_SCALE is clamped to it
+        m.plan(&scaled(c, 5.0, 1.4, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
         let got = m.last_plan().unwrap().subgoal;
         assert!((got.z - (0.8 - 0.4 / MAX_SCALE)).abs() < 2e-3, "{got:?}");
         // four pixels 0.7 px from the centre show no scale: the smallest displacement (here

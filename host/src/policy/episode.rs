@@ -147,7 +147,9 @@ impl Policy for LtmPolicy<'_> {
             }
             if self.record {
                 self.forecasts.push((step, ctl.forecast().to_vec()));
-                let plan = ctl.system1().hand().and_then(|h| h.last_plan()).map(TracePlan::of);
+                let s1 = ctl.system1();
+                let plan = (s1.hand().and_then(|h| h.last_plan()).map(TracePlan::of))
+                    .or_else(|| s1.planar().and_then(|p| p.last_plan()).map(TracePlan::of_planar));
                 self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, reason: None, plan });
             }
         }

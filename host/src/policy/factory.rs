@@ -137,6 +137,14 @@ impl AnyMapper {
             _ => None,
         }
     }
+
+    /// The table-plane mapping, when it is System 1.
+    pub fn planar(&self) -> Option<&LtmPlanar> {
+        match &self.kind {
+            System1Choice::Planar(p) => p.as_ref(),
+            _ => None,
+        }
+    }
 }
 
 impl ActionMapper for AnyMapper {

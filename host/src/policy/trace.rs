@@ -21,10 +21,11 @@ pub struct TraceEvent {
     pub plan: Option<TracePlan>,
 }
 
-/// The parts of an LTM-H [`ltm_core::ltm_h::Plan`] worth reading in a log.
+/// The parts of an LTM-H [`ltm_core::ltm_h::Plan`] (or an LTM-planar
+/// [`ltm_core::ltm_planar::PlanarPlan`]) worth reading in a log.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TracePlan {
-    /// Gripper, Object or Hold.
+    /// Gripper, Object or Hold (LTM-H); Planar.
     pub source: String,
     /// End-effector subgoal (world, m).
     pub subgoal: [f32; 3],
@@ -36,6 +37,19 @@ pub struct TracePlan {
     pub finger_gap: Option<[f32; 2]>,
     /// The most-moving object: id, how far it moves (m), distance to the hand (m).
     pub object: Option<(i32, f32, f32)>,
+    /// LTM-planar: the end effector's pixel, the gripper's and the ring's forecast motion (px)
+    /// and the gripper's radius (px).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planar: Option<TracePlanar>,
+}
+
+/// What LTM-planar read from a forecast.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TracePlanar {
+    pub ee_px: Option<[f32; 2]>,
+    pub motion_px: [f32; 2],
+    pub ring_px: [f32; 2],
+    pub radius_px: f32,
 }
 
 impl TracePlan {
@@ -47,6 +61,24 @@ impl TracePlan {
             gripper_inliers: p.gripper.map(|g| g.inliers),
             finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
             object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
+            planar: None,
+        }
+    }
+
+    pub(super) fn of_planar(p: &ltm_core::ltm_planar::PlanarPlan) -> Self {
+        TracePlan {
+            source: "Planar".into(),
+            subgoal: p.subgoal.to_array(),
+            grip: p.grip,
+            gripper_inliers: None,
+            finger_gap: None,
+            object: None,
+            planar: Some(TracePlanar {
+                ee_px: p.ee_px.map(|v| v.to_array()),
+                motion_px: p.motion_px.to_array(),
+                ring_px: p.ring_px.to_array(),
+                radius_px: p.radius_px,
+            }),
         }
     }
 }
