@@ -243,7 +243,7 @@ def main():
         if it % 50 == 0:
             rate = seen / max(1e-9, time.time() - t_rate)
             seen, t_rate = 0, time.time()
-            log.append({"iter": it, "trans": float(trans), "grip": float(grip), "lr": lr, "samples_per_s": rate})
+            log.append({"iter": it, "trans": trans.item(), "grip": grip.item(), "lr": lr, "samples_per_s": rate})
             print(f"it {it} trans {trans.item():.4f} grip {grip.item():.4f} gnorm {float(gn):.2f} lr {lr:.2e} "
                   f"{rate:.1f} samples/s", flush=True)
         if (it + 1) % a.rescan_every == 0 and pool.rescan():
