@@ -263,6 +263,10 @@ def export_vit(a, out, rng, s, ck):
         f"- training log: `{name}_training_log.json` (models/plot_vit_log.py draws it)",
     ] + [f"- {x}" for x in a.lineage]
     (out / f"{name}_training_log.json").write_text(json.dumps(ck["log"], indent=1))
+    if a.resume_copy:  # fp16 EMA weights, no optimiser: `train_vit.py --resume` warms up again from them
+        torch.save({"model": {k: v.half() for k, v in vit.state_dict().items()},
+                    **{k: ck[k] for k in ("iter", "log", "args", "config")}}, out / f"{name}.resume.pt")
+        lines.append(f"- resume file: `{name}.resume.pt` (fp16 EMA weights, `models/train_vit.py --resume`)")
     lines += closed_loop_lines()
     card(out / f"MODEL_CARD_{name}.md", f"System 1 ViT-T ({s}x{s})", lines)
     print("exported", p)
