@@ -38,6 +38,7 @@ declare -A E=(
   [val/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 50..54"
   [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
+  [val/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 50..54"
   # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
   [val/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 50..54"
   [val/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 50..54"
