@@ -229,10 +229,8 @@ def export_system2(a, out, rng, s):
     print("exported", files)
 
 
-def export_vit(a, out, rng, s, ck):
-    """A `train_vit.py` checkpoint: its EMA weights, its architecture, its own card."""
-    vit = N.make_vit(ck["config"], s)
-    vit.load_state_dict({k: v.float() for k, v in ck["ema"].items()})
+def export_vit_files(vit, a, out, rng, s):
+    """ONNX, golden I/O and manifest entry of a ViT-T: (name, onnx path, FLOPs per call)."""
     vit.eval()
     obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
     name = a.name1
@@ -240,7 +238,14 @@ def export_vit(a, out, rng, s, ck):
     export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
     golden(p, {"obs": obs}, name, out)
     register(out, vit_entry(name, s, params=N.n_params(vit)))
-    f = flops(vit, (torch.from_numpy(obs),))
+    return name, p, flops(vit, (torch.from_numpy(obs),))
+
+
+def export_vit(a, out, rng, s, ck):
+    """A `train_vit.py` checkpoint: its EMA weights, its architecture, its own card."""
+    vit = N.make_vit(ck["config"], s)
+    vit.load_state_dict({k: v.float() for k, v in ck["ema"].items()})
+    name, p, f = export_vit_files(vit, a, out, rng, s)
     c, ta = ck["config"], ck["args"]
     val = [r for r in ck["log"] if "val_mse" in r]
     last = val[-1] if val else {}
@@ -278,14 +283,7 @@ def export_system1(a, out, rng, s):
         return export_vit(a, out, rng, s, ck)
     vit = N.VitT(s)
     vit.load_state_dict(T.float_weights(ck))
-    vit.eval()
-    obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
-    name = a.name1
-    p = out / f"{name}.onnx"
-    export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
-    golden(p, {"obs": obs}, name, out)
-    register(out, vit_entry(name, s, params=N.n_params(vit)))
-    f = flops(vit, (torch.from_numpy(obs),))
+    name, p, f = export_vit_files(vit, a, out, rng, s)
     vals = [r for r in ck["log"] if "val_mse" in r]
     ta = ck["args"]
     lines = [

@@ -11,6 +11,24 @@ def cosine_lr(base, it, iters, warmup):
     return base * min(1.0, (it + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * it / iters))
 
 
+def shard_roots(roots):
+    """`folder[:weight],...` -> [(Path, weight)]: a pair under a root of weight w is drawn w times
+    as often as one under a root of weight 1 (train_motion.py and train_vit.py)."""
+    out = []
+    for r in str(roots).split(","):
+        if not r:
+            continue
+        path, _, w = r.partition(":")
+        try:
+            weight = float(w) if w else 1.0
+        except ValueError:
+            raise SystemExit(f"shard root {r!r}: weight {w!r} is not a number") from None
+        if not weight > 0:
+            raise SystemExit(f"shard root {r!r}: weight must be > 0")
+        out.append((pathlib.Path(path), weight))
+    return out
+
+
 def set_lr(opt, lr):
     for g in opt.param_groups:
         g["lr"] = lr

@@ -48,18 +48,7 @@ class ShardPool:
         self.first_weight = float(first_weight)
         if not self.first_weight > 0:
             raise SystemExit(f"--first-weight must be > 0, got {first_weight}")
-        self.roots = []
-        for r in str(roots).split(","):
-            if not r:
-                continue
-            path, _, w = r.partition(":")
-            try:
-                weight = float(w) if w else 1.0
-            except ValueError:
-                raise SystemExit(f"shard root {r!r}: weight {w!r} is not a number") from None
-            if not weight > 0:
-                raise SystemExit(f"shard root {r!r}: weight must be > 0")
-            self.roots.append((pathlib.Path(path), weight))
+        self.roots = T.shard_roots(roots)
         self.shards, self.names, self.weights = [], set(), []
         self.rescan()
         if not self.shards:

@@ -41,18 +41,7 @@ class FramePool:
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
 
     def __init__(self, roots):
-        self.roots = []
-        for r in str(roots).split(","):
-            if not r:
-                continue
-            path, _, w = r.partition(":")
-            try:
-                weight = float(w) if w else 1.0
-            except ValueError:
-                raise SystemExit(f"shard root {r!r}: weight {w!r} is not a number") from None
-            if not weight > 0:
-                raise SystemExit(f"shard root {r!r}: weight must be > 0")
-            self.roots.append((pathlib.Path(path), weight))
+        self.roots = T.shard_roots(roots)
         self.shards, self.names, self.weights = [], set(), []
         self.k_frames = None
         self.rescan()
