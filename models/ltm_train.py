@@ -29,6 +29,16 @@ def shard_roots(roots):
     return out
 
 
+@torch.no_grad()
+def ema_update(ema, model, it, decay):
+    """EMA of `model`'s weights into `ema` (decay warmed up as (1 + it) / (10 + it)); buffers copied."""
+    d = min(decay, (1 + it) / (10 + it))
+    for pe, pm in zip(ema.parameters(), model.parameters()):
+        pe.mul_(d).add_(pm.detach(), alpha=1 - d)
+    for be, bm in zip(ema.buffers(), model.buffers()):
+        be.copy_(bm)
+
+
 def set_lr(opt, lr):
     for g in opt.param_groups:
         g["lr"] = lr

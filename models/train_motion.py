@@ -308,12 +308,7 @@ def main():
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
-        with torch.no_grad():
-            d = min(a.ema, (1 + it) / (10 + it))
-            for pe, pm in zip(ema.parameters(), model.parameters()):
-                pe.mul_(d).add_(pm.detach(), alpha=1 - d)
-            for be, bm in zip(ema.buffers(), model.buffers()):
-                be.copy_(bm)
+        T.ema_update(ema, model, it, a.ema)
         seen += a.batch
         if it % 50 == 0:
             rate = seen / max(1e-9, time.time() - t_rate)
