@@ -17,8 +17,10 @@
 //!    distance. That is [`Lift::Horizontal`]: the hand moves in its own horizontal plane.
 //!    The default, [`Lift::Scale`], reads the height change from the forecast itself: the
 //!    hand's depth is known (end effector + calibration), so the scale change of its moving
-//!    pixels (a similarity fit) says how much nearer or further it gets, and its moved pixel is
-//!    back-projected at that depth. [`Lift::MinNorm`] (the smallest displacement that explains
+//!    pixels says how much nearer or further it gets, and its moved pixel is back-projected at
+//!    that depth. The pixels get an affine fit, not a similarity: fingers that close or open
+//!    stretch the hand's image along their axis only, so of the fit's two principal stretches
+//!    the one nearer 1 is the hand's. [`Lift::MinNorm`] (the smallest displacement that explains
 //!    the image motion) is the fallback where the pixels show no scale.
 //! 3. **Grip.** Without segmentation the fingers cannot be told apart, so the grip follows what
 //!    is under the gripper: the ring of pixels from the gripper's radius out to
@@ -65,9 +67,9 @@ pub enum Lift {
     Scale,
 }
 
-/// Least mean squared distance (px²) of the gripper's moving pixels from their centroid for a
-/// scale to be read from them.
-pub const MIN_SCALE_SPREAD_PX2: f32 = 1.0;
+/// Least mean squared distance (px²) of the gripper's moving pixels from their centroid, along
+/// their narrower direction, for a scale to be read from them.
+pub const MIN_SCALE_SPREAD_PX2: f32 = 0.5;
 
 /// The image scale change one forecast may show (and its inverse): beyond it the fit is noise.
 pub const MAX_SCALE: f32 = 1.25;
@@ -199,6 +201,8 @@ pub struct PlanarPlan {
     pub radius_px: f32,
     /// Steps (from `j = 0`) the hand holds still for the gripper to close.
     pub settle_steps: usize,
+    /// The image scale change the subgoal was lifted with ([`Lift::Scale`]), when one was read.
+    pub scale: Option<f32>,
 }
 
 /// The LTM-planar action mapping. Allocates nothing.
@@ -265,32 +269,49 @@ impl LtmPlanar {
     }
 }
 
-/// A similarity fit of a region's forecast motion: pixels `p` moved to `p + f` are
-/// `m' + s (p − m)`, least squares.
+/// An affine fit of a region's forecast motion: pixels `p` moved to `p + f` are
+/// `to + A (p − from)`, least squares, and the depth scale read from `A`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct ScaleFit {
     /// Centroid of the moving pixels (px).
     from: Vec2,
     /// Centroid of where they go (px).
     to: Vec2,
-    /// Image scale change.
+    /// Image scale change of the hand as a whole (see [`depth_scale`]).
     scale: f32,
-    /// Root mean squared distance of the pixels from their centroid (px).
+    /// Root mean squared distance of the pixels from their centroid along their narrower
+    /// direction (px).
     spread: f32,
 }
 
+/// The image scale change of a hand whose pixels moved by the affine map `a` (columns): a
+/// move along the camera's ray scales the image evenly (`a ≈ s I`), fingers that close or
+/// open scale it along their own axis only. Of the two principal stretches (the eigenvalues
+/// of `a`'s symmetric part) the one nearer 1 is the hand's, the other is the fingers' on top of
+/// it; with the fingers still both are the same.
+fn depth_scale(a: glam::Mat2) -> Option<f32> {
+    let (p, q, r) = (a.x_axis.x, 0.5 * (a.x_axis.y + a.y_axis.x), a.y_axis.y);
+    let (mean, half) = (0.5 * (p + r), libm::sqrtf(0.25 * (p - r) * (p - r) + q * q));
+    let (lo, hi) = (mean - half, mean + half);
+    let s = if (hi - 1.0).abs() <= (lo - 1.0).abs() { hi } else { lo };
+    s.is_finite().then_some(s)
+}
+
 impl LtmPlanar {
-    /// The similarity fit over the moving pixels within `r` of `c` that go with the region's
+    /// The affine fit over the moving pixels within `r` of `c` that go with the region's
     /// median motion `m` (within what a scale up to [`MAX_SCALE`] adds, plus a pixel and a
     /// quarter of `m`: what else moves there, a door the hand pushes, is left out); `None` when
-    /// fewer than `min_moving_pixels` are left or they spread less than [`MIN_SCALE_SPREAD_PX2`].
+    /// fewer than `min_moving_pixels` are left, they spread less than [`MIN_SCALE_SPREAD_PX2`]
+    /// in some direction, or the hand's scale is beyond [`MAX_SCALE`] (then the fit is noise).
     fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32, m: Vec2) -> Option<ScaleFit> {
         let tol = 1.0 + (MAX_SCALE - 1.0) * r + 0.25 * m.length();
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
         let n = w * h;
         let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
         let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
-        let (mut k, mut sp, mut sq, mut spq, mut spp) = (0usize, Vec2::ZERO, Vec2::ZERO, 0.0f32, 0.0f32);
+        // sums of a = p − c, b = p + f − c, a aᵀ and b aᵀ (relative to c, so they stay small)
+        let (mut k, mut sa, mut sb) = (0usize, Vec2::ZERO, Vec2::ZERO);
+        let (mut saa, mut sba) = (glam::Mat2::ZERO, glam::Mat2::ZERO);
         for row in lo(c.y - r)..hi(c.y + r, h) {
             for col in lo(c.x - r)..hi(c.x + r, w) {
                 let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
@@ -302,27 +323,38 @@ impl LtmPlanar {
                 if f.length_squared() < self.cfg.min_motion_px * self.cfg.min_motion_px || f.distance(m) > tol {
                     continue;
                 }
-                // relative to c, so the sums stay small
                 let (a, b) = (p - c, p + f - c);
                 k += 1;
-                sp += a;
-                sq += b;
-                spq += a.dot(b);
-                spp += a.dot(a);
+                sa += a;
+                sb += b;
+                saa += outer(a, a);
+                sba += outer(b, a);
             }
         }
         if k < self.cfg.min_moving_pixels {
             return None;
         }
         let kf = k as f32;
-        let (mp, mq) = (sp / kf, sq / kf);
-        let var = spp / kf - mp.dot(mp);
-        if var.is_nan() || var < MIN_SCALE_SPREAD_PX2 {
+        let (ma, mb) = (sa / kf, sb / kf);
+        let caa = saa * (1.0 / kf) - outer(ma, ma);
+        let cba = sba * (1.0 / kf) - outer(mb, ma);
+        // the narrower direction's variance: the smaller eigenvalue of caa
+        let (p, q, rr) = (caa.x_axis.x, caa.x_axis.y, caa.y_axis.y);
+        let narrow = 0.5 * (p + rr) - libm::sqrtf(0.25 * (p - rr) * (p - rr) + q * q);
+        if narrow.is_nan() || narrow < MIN_SCALE_SPREAD_PX2 || caa.determinant().abs() < 1e-6 {
             return None;
         }
-        let scale = ((spq / kf - mp.dot(mq)) / var).clamp(1.0 / MAX_SCALE, MAX_SCALE);
-        Some(ScaleFit { from: mp + c, to: mq + c, scale, spread: libm::sqrtf(var) })
+        let scale = depth_scale(cba * caa.inverse())?;
+        if !(1.0 / MAX_SCALE..=MAX_SCALE).contains(&scale) {
+            return None;
+        }
+        Some(ScaleFit { from: ma + c, to: mb + c, scale, spread: libm::sqrtf(narrow) })
     }
+}
+
+/// `u vᵀ`.
+fn outer(u: Vec2, v: Vec2) -> glam::Mat2 {
+    glam::Mat2::from_cols(u * v.x, u * v.y)
 }
 
 fn median(v: &mut [f32]) -> Option<f32> {
@@ -351,6 +383,7 @@ impl ActionMapper for LtmPlanar {
             ring_px: Vec2::ZERO,
             radius_px: 0.0,
             settle_steps: 0,
+            scale: None,
         };
         let (px, depth) = match cam.project(ee) {
             Some((px, d)) if px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f32 && px.y < cam.height as f32 => {
@@ -437,6 +470,7 @@ impl ActionMapper for LtmPlanar {
             ring_px: ring,
             radius_px: radius,
             settle_steps,
+            scale: scaled.map(|f| f.scale),
         });
         Ok(())
     }
@@ -522,27 +556,54 @@ mod tests {
         let mut m = mapper();
         assert_eq!(m.config().lift, Lift::Scale);
         let rgb = [0u8; S * S * 3];
-        // hand 0.4 m below the camera; its image grows by 1.25 and moves (4, −2) px: it is
-        // then at depth 0.32 m, 0.08 m higher, at pixel (36, 30)
+        // hand 0.4 m below the camera; its image grows by 1.2 and moves (4, −2) px: it is
+        // then at depth 1/3 m, 1/15 m higher, at pixel (36, 30)
         let ee = Vec3::new(0.0, 0.0, 0.4);
         let c = Vec2::new(32.0, 32.0);
-        m.plan(&scaled(c, 5.0, 1.25, Vec2::new(4.0, -2.0)), &obs(&rgb, ee)).unwrap();
-        let want = Vec3::new(4.0 * 0.32 / 64.0, 2.0 * 0.32 / 64.0, 0.48);
+        m.plan(&scaled(c, 5.0, 1.2, Vec2::new(4.0, -2.0)), &obs(&rgb, ee)).unwrap();
+        let z = 0.4 / 1.2;
+        let want = Vec3::new(4.0 * z / 64.0, 2.0 * z / 64.0, 0.8 - z);
         let got = m.last_plan().unwrap().subgoal;
         assert!((got - want).length() < 2e-3, "{got:?} vs {want:?}");
         // shrinking: further away, lower
-        m.plan(&scaled(c, 5.0, 0.8, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
+        m.plan(&scaled(c, 5.0, 0.85, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
         let got = m.last_plan().unwrap().subgoal;
-        assert!((got - Vec3::new(0.0, 0.0, 0.3)).length() < 2e-3, "{got:?}");
-        // a scale beyond MAX_SCALE is clamped to it
+        assert!((got - Vec3::new(0.0, 0.0, 0.8 - 0.4 / 0.85)).length() < 2e-3, "{got:?}");
+        // a scale beyond MAX_SCALE is noise: no scale is read, and the median motion of a
+        // pure scale is none, so the hand holds
         m.plan(&scaled(c, 5.0, 1.4, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
-        let got = m.last_plan().unwrap().subgoal;
-        assert!((got.z - (0.8 - 0.4 / MAX_SCALE)).abs() < 2e-3, "{got:?}");
+        assert_eq!((m.last_plan().unwrap().subgoal, m.last_plan().unwrap().scale), (ee, None));
         // four pixels 0.7 px from the centre show no scale: the smallest displacement (here
         // horizontal) of their median motion
         m.plan(&scaled(c, 0.8, 2.0, Vec2::new(4.0, 0.0)), &obs(&rgb, ee)).unwrap();
         let got = m.last_plan().unwrap().subgoal;
         assert!((got - Vec3::new(4.0 * 0.4 / 64.0, 0.0, 0.4)).length() < 1e-4, "{got:?}");
+    }
+
+    #[test]
+    fn closing_fingers_are_not_read_as_a_move_away_from_the_camera() {
+        let mut m = mapper();
+        let rgb = [0u8; S * S * 3];
+        let ee = Vec3::new(0.0, 0.0, 0.4);
+        let c = Vec2::new(32.0, 32.0);
+        // the hand comes 10 % nearer (scale 1.1) while its fingers close along x (a further
+        // 0.7 along x only): the hand's scale is read, not the fingers'
+        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
+        let mut f = [enc(0.0); 2 * S * S];
+        for p in 0..S * S {
+            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
+            if at.distance(c) <= 5.0 {
+                let d = at - c;
+                let to = Vec2::new(d.x * 1.1 * 0.7, d.y * 1.1);
+                f[p] = enc(to.x - d.x);
+                f[S * S + p] = enc(to.y - d.y);
+            }
+        }
+        m.plan(&f, &obs(&rgb, ee)).unwrap();
+        let p = *m.last_plan().unwrap();
+        let s = p.scale.unwrap();
+        assert!((s - 1.1).abs() < 0.01, "{p:?}");
+        assert!((p.subgoal - Vec3::new(0.0, 0.0, 0.8 - 0.4 / 1.1)).length() < 2e-3, "{p:?}");
     }
 
     #[test]

@@ -23,6 +23,18 @@ use crate::render::{Frame, camera_id, camera_of};
 /// so the motion's `visible` flags only say whether a pixel's point is in view, not whether it
 /// gets covered (the fork is not rendered).
 pub fn expert_motion(env: &Env, expert: &Expert, k: usize, cam: &Camera, frame: &Frame) -> Result<Motion> {
+    Ok(expert_lookahead(env, expert, k, cam, frame)?.0)
+}
+
+/// [`expert_motion`] and where the expert's end effector is at the end of the look-ahead
+/// (world, m): the subgoal a System 1 reading that motion should find.
+pub fn expert_lookahead(
+    env: &Env,
+    expert: &Expert,
+    k: usize,
+    cam: &Camera,
+    frame: &Frame,
+) -> Result<(Motion, [f64; 3])> {
     let mut fork = env.clone();
     let mut ex = expert.clone();
     for _ in 0..k {
@@ -32,7 +44,8 @@ pub fn expert_motion(env: &Env, expert: &Expert, k: usize, cam: &Camera, frame: 
         let a = ex.act(&fork)?;
         fork.step(a);
     }
-    pixel_motion(cam, frame, &env.body_poses(), cam, frame, &fork.body_poses())
+    let m = pixel_motion(cam, frame, &env.body_poses(), cam, frame, &fork.body_poses())?;
+    Ok((m, fork.ee()))
 }
 
 /// What a [`Relabel`] collected over an episode.

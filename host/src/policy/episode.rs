@@ -5,12 +5,12 @@ use anyhow::{Context, Result, bail};
 use half::f16;
 use ltm_core::control::Observation;
 use ltm_sim::gtflow::{Pose, pixel_motion};
-use ltm_sim::relabel::expert_motion;
+use ltm_sim::relabel::expert_lookahead;
 use ltm_sim::render::{camera_id, camera_of};
 use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task};
 
 use super::factory::{Ctl, Factory, System1Choice, System2Choice};
-use super::trace::{TraceEvent, TracePlan};
+use super::trace::{TraceEvent, TraceLifts, TracePlan};
 use super::{PrevMotionSource, Variant};
 
 /// One episode of a controller policy.
@@ -29,6 +29,8 @@ pub struct LtmPolicy<'f> {
     /// `--model oracle`: the expert run alongside on the real episode (its actions unused; its
     /// look-ahead runs on a fork of the physics).
     shadow: Option<ltm_sim::Expert>,
+    /// Where the shadow expert's end effector is at the end of the last look-ahead.
+    expert_to: Option<[f32; 3]>,
     /// `(control step, encoded forecast)` of every System-2 call, when recording.
     pub forecasts: Vec<(usize, Vec<f16>)>,
     /// One line per System-2 call and per early-replan request, when recording.
@@ -57,6 +59,7 @@ impl<'f> LtmPolicy<'f> {
             record: false,
             instruction: None,
             shadow: factory.oracle.then(|| ltm_sim::Expert::new(task)),
+            expert_to: None,
             forecasts: vec![],
             trace: vec![],
             stats: PolicyStats::default(),
@@ -130,7 +133,9 @@ impl Policy for LtmPolicy<'_> {
             if ctl.forecast_due() {
                 // the look-ahead starts from the shadow before it sees this state (its first
                 // action is the one it takes below)
-                let flow = encoded_f16(&expert_motion(env, sh, self.factory.args.k, &cam, frame)?);
+                let (m, to) = expert_lookahead(env, sh, self.factory.args.k, &cam, frame)?;
+                self.expert_to = Some([to[0] as f32, to[1] as f32, to[2] as f32]);
+                let flow = encoded_f16(&m);
                 if let System2Choice::Oracle(_, f) = &mut ctl.system2_mut().kind {
                     *f = flow;
                 }
@@ -148,9 +153,20 @@ impl Policy for LtmPolicy<'_> {
             if self.record {
                 self.forecasts.push((step, ctl.forecast().to_vec()));
                 let s1 = ctl.system1();
-                let plan = (s1.hand().and_then(|h| h.last_plan()).map(TracePlan::of))
+                let mut plan = (s1.hand().and_then(|h| h.last_plan()).map(TracePlan::of))
                     .or_else(|| s1.planar().and_then(|p| p.last_plan()).map(TracePlan::of_planar));
-                self.trace.push(TraceEvent { step, event: "forecast", ee: obs.ee, j: d.j, reason: None, plan });
+                if let (Some(pl), Some(p)) = (plan.as_mut().and_then(|p| p.planar.as_mut()), s1.planar()) {
+                    pl.lifts = TraceLifts::of(p.config(), ctl.forecast(), &obs);
+                }
+                self.trace.push(TraceEvent {
+                    step,
+                    event: "forecast",
+                    ee: obs.ee,
+                    j: d.j,
+                    reason: None,
+                    plan,
+                    expert_to: self.expert_to,
+                });
             }
         }
         if let (true, Some(r)) = (self.record, d.replan) {
@@ -161,6 +177,7 @@ impl Policy for LtmPolicy<'_> {
                 j: d.j,
                 reason: Some(format!("{r:?}")),
                 plan: None,
+                expert_to: None,
             });
         }
         if let Some(f) = d.fault {
@@ -173,6 +190,7 @@ impl Policy for LtmPolicy<'_> {
                     j: d.j,
                     reason: Some(reason.clone()),
                     plan: None,
+                    expert_to: None,
                 });
             }
             self.stats.faults.push((step, reason));

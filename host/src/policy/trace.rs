@@ -19,6 +19,10 @@ pub struct TraceEvent {
     /// LTM-H's plan of this forecast (`forecast` events of LTM-H).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<TracePlan>,
+    /// `--model oracle`: the shadow expert's end effector at the end of the forecast's
+    /// look-ahead (world, m), what the plan's subgoal should be.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expert_to: Option<[f32; 3]>,
 }
 
 /// The parts of an LTM-H [`ltm_core::ltm_h::Plan`] (or an LTM-planar
@@ -50,6 +54,39 @@ pub struct TracePlanar {
     pub motion_px: [f32; 2],
     pub ring_px: [f32; 2],
     pub radius_px: f32,
+    /// The scale change the subgoal was lifted with, when one was read.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f32>,
+    /// The subgoal each lift would give on the same forecast and observation (`--trace` only:
+    /// compares them on the states the policy visits).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lifts: Option<TraceLifts>,
+}
+
+/// The subgoal (world, m) of each [`ltm_core::ltm_planar::Lift`] on one forecast.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TraceLifts {
+    pub horizontal: [f32; 3],
+    pub min_norm: [f32; 3],
+    pub scale: [f32; 3],
+}
+
+impl TraceLifts {
+    /// Plans `forecast` seen from `obs` with a fresh mapping per lift of `cfg`.
+    pub(super) fn of(
+        cfg: &ltm_core::ltm_planar::PlanarConfig,
+        forecast: &[half::f16],
+        obs: &ltm_core::control::Observation<'_>,
+    ) -> Option<Self> {
+        use ltm_core::control::ActionMapper;
+        use ltm_core::ltm_planar::{Lift, LtmPlanar};
+        let of = |lift| {
+            let mut m = LtmPlanar::new(ltm_core::ltm_planar::PlanarConfig { lift, ..*cfg }).ok()?;
+            m.plan(forecast, obs).ok()?;
+            m.last_plan().map(|p| p.subgoal.to_array())
+        };
+        Some(TraceLifts { horizontal: of(Lift::Horizontal)?, min_norm: of(Lift::MinNorm)?, scale: of(Lift::Scale)? })
+    }
 }
 
 impl TracePlan {
@@ -78,6 +115,8 @@ impl TracePlan {
                 motion_px: p.motion_px.to_array(),
                 ring_px: p.ring_px.to_array(),
                 radius_px: p.radius_px,
+                scale: p.scale,
+                lifts: None,
             }),
         }
     }
