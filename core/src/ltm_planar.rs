@@ -203,6 +203,8 @@ pub struct PlanarPlan {
     pub settle_steps: usize,
     /// The image scale change the subgoal was lifted with ([`Lift::Scale`]), when one was read.
     pub scale: Option<f32>,
+    /// That fit's root mean squared residual (px).
+    pub fit_rms_px: Option<f32>,
 }
 
 /// The LTM-planar action mapping. Allocates nothing.
@@ -282,6 +284,9 @@ struct ScaleFit {
     /// Root mean squared distance of the pixels from their centroid along their narrower
     /// direction (px).
     spread: f32,
+    /// Root mean squared residual of the affine fit (px): what moves there but not as one
+    /// rigid patch (arm links that turn, a door).
+    rms_px: f32,
 }
 
 /// The image scale change of a hand whose pixels moved by the affine map `a` (columns): a
@@ -297,58 +302,129 @@ fn depth_scale(a: glam::Mat2) -> Option<f32> {
     s.is_finite().then_some(s)
 }
 
+/// Sums of a least-squares affine fit `b ≈ mb + A (a − ma)` over pixel pairs `a → b`
+/// (relative to the region's centre, so they stay small).
+#[derive(Debug, Clone, Copy, Default)]
+struct AffineSums {
+    k: usize,
+    sa: Vec2,
+    sb: Vec2,
+    sbb: f32,
+    saa: glam::Mat2,
+    sba: glam::Mat2,
+}
+
+/// A solved [`AffineSums`]: centroids, the map, the narrower spread and the residual.
+#[derive(Debug, Clone, Copy)]
+struct Affine {
+    ma: Vec2,
+    mb: Vec2,
+    a: glam::Mat2,
+    narrow_px2: f32,
+    rms_px: f32,
+}
+
+impl Affine {
+    /// Where the map sends `a` (relative to the region's centre).
+    fn apply(&self, a: Vec2) -> Vec2 {
+        self.mb + self.a * (a - self.ma)
+    }
+}
+
+impl AffineSums {
+    fn add(&mut self, a: Vec2, b: Vec2) {
+        self.k += 1;
+        self.sa += a;
+        self.sb += b;
+        self.sbb += b.length_squared();
+        self.saa += outer(a, a);
+        self.sba += outer(b, a);
+    }
+
+    /// The fit; `None` with fewer than `min_pixels` pairs or pixels that spread less than
+    /// [`MIN_SCALE_SPREAD_PX2`] along their narrower direction.
+    fn solve(&self, min_pixels: usize) -> Option<Affine> {
+        if self.k < min_pixels.max(3) {
+            return None;
+        }
+        let kf = self.k as f32;
+        let (ma, mb) = (self.sa / kf, self.sb / kf);
+        let caa = self.saa * (1.0 / kf) - outer(ma, ma);
+        let cba = self.sba * (1.0 / kf) - outer(mb, ma);
+        // the narrower direction's variance: the smaller eigenvalue of caa
+        let (p, q, r) = (caa.x_axis.x, caa.x_axis.y, caa.y_axis.y);
+        let narrow_px2 = 0.5 * (p + r) - libm::sqrtf(0.25 * (p - r) * (p - r) + q * q);
+        if narrow_px2.is_nan() || narrow_px2 < MIN_SCALE_SPREAD_PX2 || caa.determinant().abs() < 1e-6 {
+            return None;
+        }
+        let a = cba * caa.inverse();
+        // E|b' − A a'|² = tr(Cbb) − tr(A Cbaᵀ) at the least-squares A
+        let tr_bb = self.sbb / kf - mb.length_squared();
+        let tr_fit = a.x_axis.dot(cba.x_axis) + a.y_axis.dot(cba.y_axis);
+        let rms_px = libm::sqrtf((tr_bb - tr_fit).max(0.0));
+        a.is_finite().then_some(Affine { ma, mb, a, narrow_px2, rms_px })
+    }
+}
+
+/// A pixel whose motion is further than this from a first affine fit's (px, and in units of
+/// that fit's residual) is left out of the second: what moves there but not as the hand does.
+pub const TRIM_PX: f32 = 0.1;
+/// See [`TRIM_PX`].
+pub const TRIM_RMS: f32 = 1.5;
+
 impl LtmPlanar {
     /// The affine fit over the moving pixels within `r` of `c` that go with the region's
     /// median motion `m` (within what a scale up to [`MAX_SCALE`] adds, plus a pixel and a
-    /// quarter of `m`: what else moves there, a door the hand pushes, is left out); `None` when
-    /// fewer than `min_moving_pixels` are left, they spread less than [`MIN_SCALE_SPREAD_PX2`]
-    /// in some direction, or the hand's scale is beyond [`MAX_SCALE`] (then the fit is noise).
+    /// quarter of `m`: what else moves there, a door the hand pushes, is left out), fitted
+    /// twice: the second time without the pixels the first fit explains worst ([`TRIM_PX`],
+    /// [`TRIM_RMS`]: arm links that turn as the hand moves). `None` when fewer than
+    /// `min_moving_pixels` are left, they spread less than [`MIN_SCALE_SPREAD_PX2`] in some
+    /// direction, or the hand's scale is beyond [`MAX_SCALE`] (then the fit is noise).
     fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32, m: Vec2) -> Option<ScaleFit> {
         let tol = 1.0 + (MAX_SCALE - 1.0) * r + 0.25 * m.length();
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
         let n = w * h;
         let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
         let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
-        // sums of a = p − c, b = p + f − c, a aᵀ and b aᵀ (relative to c, so they stay small)
-        let (mut k, mut sa, mut sb) = (0usize, Vec2::ZERO, Vec2::ZERO);
-        let (mut saa, mut sba) = (glam::Mat2::ZERO, glam::Mat2::ZERO);
-        for row in lo(c.y - r)..hi(c.y + r, h) {
-            for col in lo(c.x - r)..hi(c.x + r, w) {
-                let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
-                if p.distance(c) > r {
-                    continue;
+        let min2 = self.cfg.min_motion_px * self.cfg.min_motion_px;
+        let sums = |first: Option<&Affine>| {
+            let mut s = AffineSums::default();
+            for row in lo(c.y - r)..hi(c.y + r, h) {
+                for col in lo(c.x - r)..hi(c.x + r, w) {
+                    let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
+                    if p.distance(c) > r {
+                        continue;
+                    }
+                    let i = row * w + col;
+                    let f =
+                        Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
+                    if f.length_squared() < min2 || f.distance(m) > tol {
+                        continue;
+                    }
+                    let (a, b) = (p - c, p + f - c);
+                    if let Some(fit) = first
+                        && fit.apply(a).distance(b) > TRIM_PX.max(TRIM_RMS * fit.rms_px)
+                    {
+                        continue;
+                    }
+                    s.add(a, b);
                 }
-                let i = row * w + col;
-                let f = Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
-                if f.length_squared() < self.cfg.min_motion_px * self.cfg.min_motion_px || f.distance(m) > tol {
-                    continue;
-                }
-                let (a, b) = (p - c, p + f - c);
-                k += 1;
-                sa += a;
-                sb += b;
-                saa += outer(a, a);
-                sba += outer(b, a);
             }
-        }
-        if k < self.cfg.min_moving_pixels {
-            return None;
-        }
-        let kf = k as f32;
-        let (ma, mb) = (sa / kf, sb / kf);
-        let caa = saa * (1.0 / kf) - outer(ma, ma);
-        let cba = sba * (1.0 / kf) - outer(mb, ma);
-        // the narrower direction's variance: the smaller eigenvalue of caa
-        let (p, q, rr) = (caa.x_axis.x, caa.x_axis.y, caa.y_axis.y);
-        let narrow = 0.5 * (p + rr) - libm::sqrtf(0.25 * (p - rr) * (p - rr) + q * q);
-        if narrow.is_nan() || narrow < MIN_SCALE_SPREAD_PX2 || caa.determinant().abs() < 1e-6 {
-            return None;
-        }
-        let scale = depth_scale(cba * caa.inverse())?;
+            s
+        };
+        let first = sums(None).solve(self.cfg.min_moving_pixels)?;
+        let fit = sums(Some(&first)).solve(self.cfg.min_moving_pixels).unwrap_or(first);
+        let scale = depth_scale(fit.a)?;
         if !(1.0 / MAX_SCALE..=MAX_SCALE).contains(&scale) {
             return None;
         }
-        Some(ScaleFit { from: ma + c, to: mb + c, scale, spread: libm::sqrtf(narrow) })
+        Some(ScaleFit {
+            from: fit.ma + c,
+            to: fit.mb + c,
+            scale,
+            spread: libm::sqrtf(fit.narrow_px2),
+            rms_px: fit.rms_px,
+        })
     }
 }
 
@@ -384,6 +460,7 @@ impl ActionMapper for LtmPlanar {
             radius_px: 0.0,
             settle_steps: 0,
             scale: None,
+            fit_rms_px: None,
         };
         let (px, depth) = match cam.project(ee) {
             Some((px, d)) if px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f32 && px.y < cam.height as f32 => {
@@ -405,10 +482,14 @@ impl ActionMapper for LtmPlanar {
 
         // a scale moves the hand too (towards or away from the camera) when it moves the
         // region's edge by `min_motion_px`
+        // the hand moves at most `action_scale` per axis and step, so over a forecast its depth
+        // changes by at most `√3 · horizon · action_scale`: a scale that asks for more is noise
+        let reach = libm::sqrtf(3.0) * self.cfg.horizon as f32 * self.cfg.action_scale;
         let scaled = match self.cfg.lift {
             Lift::Scale => self
                 .scale_fit(forecast, px, radius, m)
-                .filter(|f| moving || (f.to - f.from).length() >= min || (f.scale - 1.0).abs() * f.spread >= min),
+                .filter(|f| moving || (f.to - f.from).length() >= min || (f.scale - 1.0).abs() * f.spread >= min)
+                .filter(|f| (depth / f.scale - depth).abs() <= reach),
             _ => None,
         };
         let clamp = |step: Vec3| {
@@ -471,6 +552,7 @@ impl ActionMapper for LtmPlanar {
             radius_px: radius,
             settle_steps,
             scale: scaled.map(|f| f.scale),
+            fit_rms_px: scaled.map(|f| f.rms_px),
         });
         Ok(())
     }
@@ -604,6 +686,39 @@ mod tests {
         let s = p.scale.unwrap();
         assert!((s - 1.1).abs() < 0.01, "{p:?}");
         assert!((p.subgoal - Vec3::new(0.0, 0.0, 0.8 - 0.4 / 1.1)).length() < 2e-3, "{p:?}");
+    }
+
+    #[test]
+    fn what_turns_in_the_patch_is_left_out_and_a_scale_past_the_hands_reach_is_noise() {
+        let mut m = mapper();
+        let rgb = [0u8; S * S * 3];
+        let ee = Vec3::new(0.0, 0.0, 0.4);
+        let c = Vec2::new(32.0, 32.0);
+        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
+        // the hand grows by 1.05 and moves (3, 0) px; a link at the patch's right edge (x > 3
+        // px from the centre) swings down by a further 1.5 px
+        let mut f = [enc(0.0); 2 * S * S];
+        for p in 0..S * S {
+            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
+            let d = at - c;
+            if d.length() <= 5.0 {
+                let swing = if d.x > 3.0 { Vec2::new(0.0, 1.5) } else { Vec2::ZERO };
+                let mv = d * 0.05 + Vec2::new(3.0, 0.0) + swing;
+                f[p] = enc(mv.x);
+                f[S * S + p] = enc(mv.y);
+            }
+        }
+        m.plan(&f, &obs(&rgb, ee)).unwrap();
+        let s = m.last_plan().unwrap().scale.unwrap();
+        assert!((s - 1.05).abs() < 0.005, "{:?}", m.last_plan());
+        // 1.2 m below the camera a scale of 1.2 would bring the hand 0.2 m nearer in one
+        // forecast, more than it can move (√3 · 10 steps · 0.01 m): no scale is read
+        let far = Vec3::new(0.0, 0.0, -0.4);
+        m.plan(&scaled(c, 5.0, 1.2, Vec2::ZERO), &obs(&rgb, far)).unwrap();
+        assert_eq!((m.last_plan().unwrap().subgoal, m.last_plan().unwrap().scale), (far, None));
+        // 0.4 m below it the same scale is 0.067 m: read
+        m.plan(&scaled(c, 5.0, 1.2, Vec2::ZERO), &obs(&rgb, ee)).unwrap();
+        assert!((m.last_plan().unwrap().scale.unwrap() - 1.2).abs() < 1e-3);
     }
 
     #[test]

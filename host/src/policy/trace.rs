@@ -57,6 +57,9 @@ pub struct TracePlanar {
     /// The scale change the subgoal was lifted with, when one was read.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scale: Option<f32>,
+    /// That fit's root mean squared residual (px).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fit_rms_px: Option<f32>,
     /// The subgoal each lift would give on the same forecast and observation (`--trace` only:
     /// compares them on the states the policy visits).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -116,6 +119,7 @@ impl TracePlan {
                 ring_px: p.ring_px.to_array(),
                 radius_px: p.radius_px,
                 scale: p.scale,
+                fit_rms_px: p.fit_rms_px,
                 lifts: None,
             }),
         }
