@@ -53,8 +53,9 @@ pub struct Args {
     /// Output GIF.
     #[arg(long, default_value = "episode.gif")]
     pub out: PathBuf,
-    /// Also write a JSON line per System-2 call (LTM-H: the plan made of it), per early replan
-    /// request and per fault (a held step) to this file.
+    /// Also write a JSON line per System-2 call (LTM-H and LTM-planar: the plan made of it; with
+    /// `--model oracle` also where the expert's hand is at the end of the look-ahead), per early
+    /// replan request and per fault (a held step) to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
     /// Also write every GIF frame as a PNG into this directory.
