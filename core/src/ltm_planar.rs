@@ -239,36 +239,59 @@ impl LtmPlanar {
     /// centre lies at a distance in `(r0, r1]` from `c`; `None` when fewer than
     /// `min_moving_pixels` move.
     fn median_motion(&mut self, forecast: &[f16], c: Vec2, r0: f32, r1: f32) -> Option<Vec2> {
-        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
-        let n = w * h;
         self.xs.clear();
         self.ys.clear();
-        let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
-        let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
-        let (lo_x, hi_x) = (lo(c.x - r1), hi(c.x + r1, w));
-        let (lo_y, hi_y) = (lo(c.y - r1), hi(c.y + r1, h));
-        for row in lo_y..hi_y {
-            for col in lo_x..hi_x {
-                let d = Vec2::new(col as f32 + 0.5, row as f32 + 0.5).distance(c);
-                if d <= r0 || d > r1 {
-                    continue;
-                }
-                let p = row * w + col;
-                let (du, dv) = (motion::decode(forecast[p].to_f32(), w), motion::decode(forecast[n + p].to_f32(), h));
-                if du * du + dv * dv < self.cfg.min_motion_px * self.cfg.min_motion_px {
-                    continue;
-                }
-                // a ring of radius 2·MAX_RADIUS_PX fits MAX_DISC
-                if self.xs.push(du).is_err() || self.ys.push(dv).is_err() {
-                    break;
-                }
-            }
-        }
+        let (xs, ys) = (&mut self.xs, &mut self.ys);
+        moving_pixels(&self.cfg, forecast, c, r0, r1, |_, f| {
+            // a ring of radius 2·MAX_RADIUS_PX fits MAX_DISC
+            xs.push(f.x).is_ok() && ys.push(f.y).is_ok()
+        });
         if self.xs.len() < self.cfg.min_moving_pixels {
             return None;
         }
         Some(Vec2::new(median(&mut self.xs)?, median(&mut self.ys)?))
     }
+}
+
+/// Visits the pixels whose centre lies at a distance in `(r0, r1]` from `c` and whose decoded
+/// forecast motion is at least `min_motion_px`, row by row, with the pixel's centre and its
+/// motion (px); stops when `visit` returns false.
+fn moving_pixels(
+    cfg: &PlanarConfig,
+    forecast: &[f16],
+    c: Vec2,
+    r0: f32,
+    r1: f32,
+    mut visit: impl FnMut(Vec2, Vec2) -> bool,
+) {
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let n = w * h;
+    let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
+    let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
+    let min2 = cfg.min_motion_px * cfg.min_motion_px;
+    for row in lo(c.y - r1)..hi(c.y + r1, h) {
+        for col in lo(c.x - r1)..hi(c.x + r1, w) {
+            let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
+            let d = p.distance(c);
+            if d <= r0 || d > r1 {
+                continue;
+            }
+            let i = row * w + col;
+            let f = Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
+            if f.length_squared() < min2 {
+                continue;
+            }
+            if !visit(p, f) {
+                return;
+            }
+        }
+    }
+}
+
+/// The eigenvalues (smaller, larger) of the symmetric 2×2 matrix `[[p, q], [q, r]]`.
+fn sym_eigen(p: f32, q: f32, r: f32) -> (f32, f32) {
+    let (mean, half) = (0.5 * (p + r), libm::sqrtf(0.25 * (p - r) * (p - r) + q * q));
+    (mean - half, mean + half)
 }
 
 /// An affine fit of a region's forecast motion: pixels `p` moved to `p + f` are
@@ -295,9 +318,7 @@ struct ScaleFit {
 /// of `a`'s symmetric part) the one nearer 1 is the hand's, the other is the fingers' on top of
 /// it; with the fingers still both are the same.
 fn depth_scale(a: glam::Mat2) -> Option<f32> {
-    let (p, q, r) = (a.x_axis.x, 0.5 * (a.x_axis.y + a.y_axis.x), a.y_axis.y);
-    let (mean, half) = (0.5 * (p + r), libm::sqrtf(0.25 * (p - r) * (p - r) + q * q));
-    let (lo, hi) = (mean - half, mean + half);
+    let (lo, hi) = sym_eigen(a.x_axis.x, 0.5 * (a.x_axis.y + a.y_axis.x), a.y_axis.y);
     let s = if (hi - 1.0).abs() <= (lo - 1.0).abs() { hi } else { lo };
     s.is_finite().then_some(s)
 }
@@ -352,8 +373,7 @@ impl AffineSums {
         let caa = self.saa * (1.0 / kf) - outer(ma, ma);
         let cba = self.sba * (1.0 / kf) - outer(mb, ma);
         // the narrower direction's variance: the smaller eigenvalue of caa
-        let (p, q, r) = (caa.x_axis.x, caa.x_axis.y, caa.y_axis.y);
-        let narrow_px2 = 0.5 * (p + r) - libm::sqrtf(0.25 * (p - r) * (p - r) + q * q);
+        let narrow_px2 = sym_eigen(caa.x_axis.x, caa.x_axis.y, caa.y_axis.y).0;
         if narrow_px2.is_nan() || narrow_px2 < MIN_SCALE_SPREAD_PX2 || caa.determinant().abs() < 1e-6 {
             return None;
         }
@@ -382,34 +402,16 @@ impl LtmPlanar {
     /// direction, or the hand's scale is beyond [`MAX_SCALE`] (then the fit is noise).
     fn scale_fit(&self, forecast: &[f16], c: Vec2, r: f32, m: Vec2) -> Option<ScaleFit> {
         let tol = 1.0 + (MAX_SCALE - 1.0) * r + 0.25 * m.length();
-        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
-        let n = w * h;
-        let lo = |v: f32| libm::floorf(v).max(0.0) as usize;
-        let hi = |v: f32, n: usize| (libm::ceilf(v).max(0.0) as usize).min(n);
-        let min2 = self.cfg.min_motion_px * self.cfg.min_motion_px;
         let sums = |first: Option<&Affine>| {
             let mut s = AffineSums::default();
-            for row in lo(c.y - r)..hi(c.y + r, h) {
-                for col in lo(c.x - r)..hi(c.x + r, w) {
-                    let p = Vec2::new(col as f32 + 0.5, row as f32 + 0.5);
-                    if p.distance(c) > r {
-                        continue;
-                    }
-                    let i = row * w + col;
-                    let f =
-                        Vec2::new(motion::decode(forecast[i].to_f32(), w), motion::decode(forecast[n + i].to_f32(), h));
-                    if f.length_squared() < min2 || f.distance(m) > tol {
-                        continue;
-                    }
-                    let (a, b) = (p - c, p + f - c);
-                    if let Some(fit) = first
-                        && fit.apply(a).distance(b) > TRIM_PX.max(TRIM_RMS * fit.rms_px)
-                    {
-                        continue;
-                    }
+            moving_pixels(&self.cfg, forecast, c, -1.0, r, |p, f| {
+                let (a, b) = (p - c, p + f - c);
+                let trimmed = first.is_some_and(|fit| fit.apply(a).distance(b) > TRIM_PX.max(TRIM_RMS * fit.rms_px));
+                if f.distance(m) <= tol && !trimmed {
                     s.add(a, b);
                 }
-            }
+                true
+            });
             s
         };
         let first = sums(None).solve(self.cfg.min_moving_pixels)?;
