@@ -620,19 +620,25 @@ mod tests {
         Observation { rgb, depth: None, seg: None, ee: ee.to_array() }
     }
 
-    /// The field of a patch within `r` px of `c` scaled by `s` about `c` and moved by `t`.
-    fn scaled(c: Vec2, r: f32, s: f32, t: Vec2) -> [f16; 2 * S * S] {
+    /// The field where each pixel within `r` px of `c`, at offset `d` from it, moves by
+    /// `motion(d)` and the rest stands still.
+    fn patch(c: Vec2, r: f32, motion: impl Fn(Vec2) -> Vec2) -> [f16; 2 * S * S] {
         let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
         let mut f = [enc(0.0); 2 * S * S];
         for p in 0..S * S {
-            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
-            if at.distance(c) <= r {
-                let m = (at - c) * (s - 1.0) + t;
+            let d = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5) - c;
+            if d.length() <= r {
+                let m = motion(d);
                 f[p] = enc(m.x);
                 f[S * S + p] = enc(m.y);
             }
         }
         f
+    }
+
+    /// The field of a patch within `r` px of `c` scaled by `s` about `c` and moved by `t`.
+    fn scaled(c: Vec2, r: f32, s: f32, t: Vec2) -> [f16; 2 * S * S] {
+        patch(c, r, |d| d * (s - 1.0) + t)
     }
 
     #[test]
@@ -672,17 +678,7 @@ mod tests {
         let c = Vec2::new(32.0, 32.0);
         // the hand comes 10 % nearer (scale 1.1) while its fingers close along x (a further
         // 0.7 along x only): the hand's scale is read, not the fingers'
-        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
-        let mut f = [enc(0.0); 2 * S * S];
-        for p in 0..S * S {
-            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
-            if at.distance(c) <= 5.0 {
-                let d = at - c;
-                let to = Vec2::new(d.x * 1.1 * 0.7, d.y * 1.1);
-                f[p] = enc(to.x - d.x);
-                f[S * S + p] = enc(to.y - d.y);
-            }
-        }
+        let f = patch(c, 5.0, |d| Vec2::new(d.x * 1.1 * 0.7, d.y * 1.1) - d);
         m.plan(&f, &obs(&rgb, ee)).unwrap();
         let p = *m.last_plan().unwrap();
         let s = p.scale.unwrap();
@@ -696,20 +692,12 @@ mod tests {
         let rgb = [0u8; S * S * 3];
         let ee = Vec3::new(0.0, 0.0, 0.4);
         let c = Vec2::new(32.0, 32.0);
-        let enc = |px: f32| f16::from_f32(px / (2.0 * config::MOTION_RANGE * S as f32) + 0.5);
         // the hand grows by 1.05 and moves (3, 0) px; a link at the patch's right edge (x > 3
         // px from the centre) swings down by a further 1.5 px
-        let mut f = [enc(0.0); 2 * S * S];
-        for p in 0..S * S {
-            let at = Vec2::new((p % S) as f32 + 0.5, (p / S) as f32 + 0.5);
-            let d = at - c;
-            if d.length() <= 5.0 {
-                let swing = if d.x > 3.0 { Vec2::new(0.0, 1.5) } else { Vec2::ZERO };
-                let mv = d * 0.05 + Vec2::new(3.0, 0.0) + swing;
-                f[p] = enc(mv.x);
-                f[S * S + p] = enc(mv.y);
-            }
-        }
+        let f = patch(c, 5.0, |d| {
+            let swing = if d.x > 3.0 { Vec2::new(0.0, 1.5) } else { Vec2::ZERO };
+            d * 0.05 + Vec2::new(3.0, 0.0) + swing
+        });
         m.plan(&f, &obs(&rgb, ee)).unwrap();
         let s = m.last_plan().unwrap().scale.unwrap();
         assert!((s - 1.05).abs() < 0.005, "{:?}", m.last_plan());
