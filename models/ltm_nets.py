@@ -67,13 +67,30 @@ class VitT(nn.Module):
     """LTM-S's System 1 (paper §3): [y(i,i+k), x_i, x_(i+j)] -> [dx, dy, dz, grip] in [-1, 1].
 
     `grip_logit`: the grip output is tanh(z / 2) = 2 sigmoid(z) - 1 of a logit z trained as a
-    class (open / closed, `train_vit.py`); `raw` gives the pre-activation [dx, dy, dz, z]."""
+    class (open / closed, `train_vit.py`); `raw` gives the pre-activation [dx, dy, dz, z].
 
-    def __init__(self, image=C.PROFILE_64, patch=8, dim=192, depth=6, heads=3, grip_logit=False):
+    `stem`: "patch" embeds each patch by one linear map (the paper's ViT); "conv" replaces it by
+    stride-2 3x3 convolutions down to the patch grid and a 1x1 projection (Xiao et al. 2021,
+    "Early convolutions help transformers see better"), so a hand moving a pixel inside a
+    16-px patch is seen by a non-linear filter before the tokens mix. Same tokens, same blocks."""
+
+    def __init__(self, image=C.PROFILE_64, patch=8, dim=192, depth=6, heads=3, grip_logit=False, stem="patch"):
         super().__init__()
         self.config = {"arch": "vit_t", "image": image, "patch": patch, "dim": dim, "depth": depth, "heads": heads,
                        "grip_logit": grip_logit}
-        self.patch = nn.Conv2d(C.VIT_IN_CHANNELS, dim, patch, stride=patch)
+        if stem == "patch":
+            self.patch = nn.Conv2d(C.VIT_IN_CHANNELS, dim, patch, stride=patch)
+        elif stem == "conv":
+            self.config["stem"] = "conv"
+            if patch < 2 or patch & (patch - 1):
+                raise ValueError(f"a conv stem needs a power-of-two patch, got {patch}")
+            layers, c_in, c, n = [], C.VIT_IN_CHANNELS, dim // (patch // 2), patch
+            while n > 1:
+                layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.GELU()]
+                c_in, c, n = c, c * 2, n // 2
+            self.patch = nn.Sequential(*layers, nn.Conv2d(c_in, dim, 1))
+        else:
+            raise ValueError(f"unknown ViT stem {stem!r} (patch or conv)")
         n = (image // patch) ** 2
         self.cls = nn.Parameter(torch.zeros(1, 1, dim))
         self.pos = nn.Parameter(torch.randn(1, n + 1, dim) * 0.02)

@@ -144,6 +144,8 @@ def main():
     ap.add_argument("--patch", type=int, default=8)
     ap.add_argument("--dim", type=int, default=192)
     ap.add_argument("--depth", type=int, default=6)
+    ap.add_argument("--stem", choices=("patch", "conv"), default="patch",
+                    help="patch embedding: the paper's linear one, or stride-2 3x3 convolutions (ltm_nets.VitT)")
     ap.add_argument("--heads", type=int, default=3)
     ap.add_argument("--iters", type=int, default=100000)
     ap.add_argument("--batch", type=int, default=64)
@@ -175,6 +177,8 @@ def main():
     print(f"train: {pool.describe()}\nval:   {val_pool.describe()}", flush=True)
     side = pool.shards[0]["meta"]["size"]
     config = {"image": side, "patch": a.patch, "dim": a.dim, "depth": a.depth, "heads": a.heads, "grip_logit": True}
+    if a.stem != "patch":
+        config["stem"] = a.stem
     model = N.make_vit(config)
     ema = N.make_vit(config)
     start, log, opt_state = 0, [], None

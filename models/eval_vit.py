@@ -1,0 +1,47 @@
+"""Held-out numbers of exported ViT-T files (System 1), through onnxruntime, on the pairs
+`train_vit.py` validates on: 1,024 pairs of the validation shards drawn with seed 12345, so the
+numbers of an ONNX file and of a training checkpoint's log are comparable.
+
+Reports per file: action MSE, translation MSE, median angle between predicted and true
+(dx, dy, dz) where the true one moves, grip accuracy, and the mean length of the predicted and true
+translation (a model that is unsure of the direction shortens its steps).
+
+Run:  models/.venv/bin/python models/eval_vit.py models/trained/system1_vit64.onnx [more.onnx ...] \\
+          [--val-shards models/data/s1/val]
+"""
+import argparse
+import pathlib
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+import train_vit as V
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("onnx", nargs="+")
+    ap.add_argument("--val-shards", default=str(pathlib.Path(__file__).parent / "data" / "s1" / "val"))
+    ap.add_argument("--val", type=int, default=1024)
+    a = ap.parse_args()
+    obs, act = V.FramePool(a.val_shards).batch(a.val, np.random.default_rng(12345))
+    print("| model | action MSE | translation MSE | median angle | grip accuracy | mean ‖pred‖ / ‖true‖ |")
+    print("|---|---|---|---|---|---|")
+    for path in a.onnx:
+        s = ort.InferenceSession(path)
+        name, batch = s.get_inputs()[0].name, s.get_inputs()[0].shape[0]
+        step = batch if isinstance(batch, int) and batch > 0 else len(obs)
+        out = torch.from_numpy(np.concatenate([s.run(None, {name: obs[i:i + step].numpy()})[0]
+                                               for i in range(0, len(obs), step)]))
+        p, t = out[:, :3], act[:, :3]
+        mv = t.norm(dim=1) > 0.05
+        cos = (p[mv] * t[mv]).sum(1) / (p[mv].norm(dim=1) * t[mv].norm(dim=1)).clamp_min(1e-8)
+        ang = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+        print(f"| {path} | {float(((out - act) ** 2).mean()):.3f} | {float(((p - t) ** 2).mean()):.3f} | "
+              f"{float(ang.median()):.1f}° | {float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()):.3f} | "
+              f"{float(p.norm(dim=1).mean()):.2f} / {float(t.norm(dim=1).mean()):.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
