@@ -4,7 +4,9 @@ numbers of an ONNX file and of a training checkpoint's log are comparable.
 
 Reports per file: action MSE, translation MSE, median angle between predicted and true
 (dx, dy, dz) where the true one moves, grip accuracy, and the mean length of the predicted and true
-translation (a model that is unsure of the direction shortens its steps).
+translation (a model that is unsure of the direction shortens its steps), and the median angle
+again with each pair's motion swapped for another pair's (a model that acted from the frames
+alone would keep its angle; one that follows the motion loses it).
 
 Run:  models/.venv/bin/python models/eval_vit.py models/trained/system1_vit64.onnx [more.onnx ...] \\
           [--val-shards models/data/s1/val]
@@ -26,21 +28,32 @@ def main():
     ap.add_argument("--val", type=int, default=1024)
     a = ap.parse_args()
     obs, act = V.FramePool(a.val_shards).batch(a.val, np.random.default_rng(12345))
-    print("| model | action MSE | translation MSE | median angle | grip accuracy | mean ‖pred‖ / ‖true‖ |")
-    print("|---|---|---|---|---|---|")
+    shuffled = obs.clone()
+    shuffled[:, :2] = obs[torch.randperm(len(obs), generator=torch.Generator().manual_seed(0)), :2]
+    print("| model | action MSE | translation MSE | median angle | grip accuracy | mean ‖pred‖ / ‖true‖ "
+          "| median angle, shuffled motion |")
+    print("|---|---|---|---|---|---|---|")
     for path in a.onnx:
         s = ort.InferenceSession(path)
         name, batch = s.get_inputs()[0].name, s.get_inputs()[0].shape[0]
         step = batch if isinstance(batch, int) and batch > 0 else len(obs)
-        out = torch.from_numpy(np.concatenate([s.run(None, {name: obs[i:i + step].numpy()})[0]
-                                               for i in range(0, len(obs), step)]))
-        p, t = out[:, :3], act[:, :3]
-        mv = t.norm(dim=1) > 0.05
-        cos = (p[mv] * t[mv]).sum(1) / (p[mv].norm(dim=1) * t[mv].norm(dim=1)).clamp_min(1e-8)
-        ang = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+        def run(o):
+            return torch.from_numpy(np.concatenate([s.run(None, {name: o[i:i + step].numpy()})[0]
+                                                    for i in range(0, len(o), step)]))
+
+        out, t = run(obs), act[:, :3]
+        p = out[:, :3]
         print(f"| {path} | {float(((out - act) ** 2).mean()):.3f} | {float(((p - t) ** 2).mean()):.3f} | "
-              f"{float(ang.median()):.1f}° | {float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()):.3f} | "
-              f"{float(p.norm(dim=1).mean()):.2f} / {float(t.norm(dim=1).mean()):.2f} |", flush=True)
+              f"{median_angle(p, t):.1f}° | {float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()):.3f} | "
+              f"{float(p.norm(dim=1).mean()):.2f} / {float(t.norm(dim=1).mean()):.2f} | "
+              f"{median_angle(run(shuffled)[:, :3], t):.1f}° |", flush=True)
+
+
+def median_angle(p, t):
+    """Median angle (degrees) between predicted and true translations where the true one moves."""
+    mv = t.norm(dim=1) > 0.05
+    cos = (p[mv] * t[mv]).sum(1) / (p[mv].norm(dim=1) * t[mv].norm(dim=1)).clamp_min(1e-8)
+    return float(torch.rad2deg(torch.acos(cos.clamp(-1, 1))).median())
 
 
 if __name__ == "__main__":
