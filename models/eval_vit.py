@@ -41,19 +41,12 @@ def main():
             return torch.from_numpy(np.concatenate([s.run(None, {name: o[i:i + step].numpy()})[0]
                                                     for i in range(0, len(o), step)]))
 
-        out, t = run(obs), act[:, :3]
-        p = out[:, :3]
-        print(f"| {path} | {float(((out - act) ** 2).mean()):.3f} | {float(((p - t) ** 2).mean()):.3f} | "
-              f"{median_angle(p, t):.1f}° | {float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()):.3f} | "
-              f"{float(p.norm(dim=1).mean()):.2f} / {float(t.norm(dim=1).mean()):.2f} | "
-              f"{median_angle(run(shuffled)[:, :3], t):.1f}° |", flush=True)
-
-
-def median_angle(p, t):
-    """Median angle (degrees) between predicted and true translations where the true one moves."""
-    mv = t.norm(dim=1) > 0.05
-    cos = (p[mv] * t[mv]).sum(1) / (p[mv].norm(dim=1) * t[mv].norm(dim=1)).clamp_min(1e-8)
-    return float(torch.rad2deg(torch.acos(cos.clamp(-1, 1))).median())
+        out = run(obs)
+        m = V.action_metrics(out, act)
+        print(f"| {path} | {m['val_mse']:.3f} | {m['val_trans_mse']:.3f} | {m['val_angle_median_deg']:.1f}° | "
+              f"{m['val_grip_acc']:.3f} | {float(out[:, :3].norm(dim=1).mean()):.2f} / "
+              f"{float(act[:, :3].norm(dim=1).mean()):.2f} | "
+              f"{V.median_angle(run(shuffled)[:, :3], act[:, :3]):.1f}° |", flush=True)
 
 
 if __name__ == "__main__":

@@ -123,15 +123,25 @@ def metrics(model, obs, act, huber, chunk=128):
     model.eval()
     raw = torch.cat([model.raw(obs[i:i + chunk]) for i in range(0, len(obs), chunk)])
     model.train()
-    out = torch.tanh(raw * model.out_scale)
     trans, grip = losses(raw, act, huber)
-    p, t = out[:, :3], act[:, :3]
+    return {"val_trans_huber": float(trans), "val_grip_bce": float(grip),
+            **action_metrics(torch.tanh(raw * model.out_scale), act)}
+
+
+def median_angle(p, t):
+    """Median angle (degrees) between predicted and true translations [n, 3] where the true one
+    moves (NaN when none does)."""
     moving = t.norm(dim=1) > 0.05
     cos = (p[moving] * t[moving]).sum(1) / (p[moving].norm(dim=1) * t[moving].norm(dim=1)).clamp_min(1e-8)
     ang = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
-    return {"val_trans_huber": float(trans), "val_grip_bce": float(grip),
-            "val_trans_mse": float(((p - t) ** 2).mean()),
-            "val_angle_median_deg": float(ang.median()) if len(ang) else math.nan,
+    return float(ang.median()) if len(ang) else math.nan
+
+
+def action_metrics(out, act):
+    """Numbers of exported-form outputs `out` [n, 4] (in [-1, 1]) against actions [n, 4]: the
+    translation MSE, its median angle, grip accuracy, the action MSE."""
+    p, t = out[:, :3], act[:, :3]
+    return {"val_trans_mse": float(((p - t) ** 2).mean()), "val_angle_median_deg": median_angle(p, t),
             "val_grip_acc": float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()),
             "val_mse": float(((out - act) ** 2).mean())}
 

@@ -27,11 +27,6 @@ def load(path):
     return int(m.group(1)), header, per
 
 
-def load_any(path):
-    """{task: [solved, episodes]} of an episode log of any name."""
-    return read_log(path)[1]
-
-
 def read_log(path):
     """(policy header, {task: [solved, episodes]}) of a `host eval --log` episode log."""
     lines = [json.loads(line) for line in pathlib.Path(path).read_text().splitlines() if line.strip()]
@@ -42,6 +37,11 @@ def read_log(path):
         per[e["task"]][0] += bool(e["success"])
         per[e["task"]][1] += 1
     return lines[0]["policy"], dict(per)
+
+
+def total(per):
+    """(solved, episodes) over all tasks of a {task: [solved, episodes]}."""
+    return sum(v[0] for v in per.values()), sum(v[1] for v in per.values())
 
 
 def main():
@@ -62,7 +62,7 @@ def main():
     rows = ["| iteration | " + " | ".join(tasks) + " | all |", "|---" * (len(tasks) + 2) + "|"]
     for it, _, per in runs:
         cells = [f"{per[t][0]}/{per[t][1]}" if t in per else "–" for t in tasks]
-        s, n = sum(v[0] for v in per.values()), sum(v[1] for v in per.values())
+        s, n = total(per)
         rows.append(f"| {it} | " + " | ".join(cells) + f" | **{s}/{n}** ({100 * s / max(1, n):.1f} %) |")
     table = "\n".join(rows)
     print(f"{policies.pop()}\n{table}")
@@ -80,7 +80,7 @@ def main():
     ax[0].set(title="per-task success (validation seeds)", xlabel="training iteration", ylabel="% solved",
               ylim=(-3, 103))
     ax[0].legend(fontsize=7, ncol=2)
-    tot = [(sum(v[0] for v in per.values()), sum(v[1] for v in per.values())) for _, _, per in runs]
+    tot = [total(per) for _, _, per in runs]
     ax[1].plot(its, [100 * s / max(1, n) for s, n in tot], marker="o", color="k")
     for it, (s, n) in zip(its, tot):
         ax[1].annotate(f"{s}/{n}", (it, 100 * s / max(1, n)), textcoords="offset points", xytext=(0, 6),
@@ -89,8 +89,7 @@ def main():
         label, _, path = spec.partition("=")
         if not path:
             sys.exit(f"--baseline {spec!r}: write LABEL=path/to/log.jsonl")
-        per = load_any(path)
-        s, n = sum(v[0] for v in per.values()), sum(v[1] for v in per.values())
+        s, n = total(read_log(path)[1])
         ax[1].axhline(100 * s / max(1, n), ls="--", color="C1", lw=1)
         ax[1].annotate(f"{label}: {s}/{n}", (its[0], 100 * s / max(1, n)), textcoords="offset points",
                        xytext=(0, 4), fontsize=8, color="C1")
