@@ -1,0 +1,34 @@
+"""Paired comparison of two `host eval --log` episode logs over the episodes both played:
+solved by each, solved only by one, and the exact sign test of those (grid_summary.sign_test).
+
+Run:  python3 results/pair_logs.py results/val/motion10600/ltm-h_motion.jsonl results/val/ltm-h_motion.jsonl
+"""
+import json
+import pathlib
+import sys
+
+from grid_summary import sign_test
+
+
+def episodes(path):
+    lines = [json.loads(line) for line in pathlib.Path(path).read_text().splitlines() if line.strip()]
+    if not lines or lines[0].get("format") != "ltm-sim-eval-log/1":
+        sys.exit(f"{path}: not a `host eval --log` episode log")
+    return {(e["task"], e["camera"], e["seed"]): bool(e["success"]) for e in lines[1:]}
+
+
+def main():
+    if len(sys.argv) != 3:
+        sys.exit("usage: python3 results/pair_logs.py A.jsonl B.jsonl")
+    a, b = (episodes(p) for p in sys.argv[1:])
+    both = sorted(a.keys() & b.keys())
+    if not both:
+        sys.exit("the two logs share no episode")
+    only_a = sum(a[k] and not b[k] for k in both)
+    only_b = sum(b[k] and not a[k] for k in both)
+    print(f"{len(both)} shared episodes: A {sum(a[k] for k in both)}, B {sum(b[k] for k in both)}; "
+          f"only A {only_a}, only B {only_b}; exact sign test p = {sign_test(only_a, only_b):.2f}")
+
+
+if __name__ == "__main__":
+    main()
