@@ -233,9 +233,10 @@ fn bad_input_gets_a_named_error_and_the_session_goes_on() {
     assert_eq!(v.get("fault"), Some(&Value::Nil));
     let motion = wire::NdArray::field(&v, "motion").unwrap().unwrap();
     assert_eq!(motion.shape, [2, 64, 64]);
-    // a frame over the 1 MiB limit: refused by size, connection closed
+    // a frame far over the 1 MiB limit: refused by size, connection closed; the client is
+    // still sending when the server refuses, and reads why rather than a reset
     let mut e = Encoder::new();
-    e.map(1).str("image").bin(&vec![0u8; 2 << 20]);
+    e.map(1).str("image").bin(&vec![0u8; 16 << 20]);
     let m = err_of(&mut c, e.buf);
     assert!(m.contains("message refused") && m.contains("Message too long"), "{m}");
     // the server goes on

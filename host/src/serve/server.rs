@@ -2,10 +2,10 @@
 //! and every failure of one connection kept inside it.
 
 use std::io::{self, Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use tungstenite::protocol::WebSocketConfig;
@@ -24,6 +24,10 @@ const MAX_HEAD: usize = 16 * 1024;
 /// Most connections in their HTTP handshake at once (beyond the sessions), so a flood of idle
 /// sockets cannot take every thread.
 const MAX_HANDSHAKES: usize = 32;
+
+/// How long a connection the server closes keeps reading (and dropping) what its client
+/// still sends, so the client reads the frames that say why; see [`linger`].
+const LINGER: Duration = Duration::from_secs(2);
 
 /// Limits of a server.
 #[derive(Debug, Clone, Copy)]
@@ -270,6 +274,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
         let _ = ws.send(Message::text(msg.clone()));
         let _ = ws.close(Some(CloseFrame { code: CloseCode::Again, reason: "server busy".into() }));
         let _ = ws.flush();
+        linger(&mut ws.get_mut().inner);
         anyhow::bail!("{msg}");
     };
     shared.served.fetch_add(1, Ordering::SeqCst);
@@ -279,10 +284,37 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
         Err(e) => {
             let _ = ws.send(Message::text(format!("server error: {e:#}")));
             let _ = ws.close(Some(CloseFrame { code: CloseCode::Error, reason: "server error".into() }));
+            let _ = ws.flush();
+            linger(&mut ws.get_mut().inner);
             return Err(e);
         }
     };
-    serve(&mut ws, session, slot, limits)
+    let served = serve(&mut ws, session, slot, limits);
+    if served.is_err() {
+        linger(&mut ws.get_mut().inner);
+    }
+    served
+}
+
+/// The server's half of a close it starts (a refused message, an idle client, an internal
+/// error): its last frames are already sent; this shuts its write side and reads and drops
+/// what the client is still sending, until the client closes or [`LINGER`] is over. Closing
+/// a socket with unread bytes makes the kernel answer with a reset, which can reach the
+/// client before those frames, so it would see "connection reset" instead of why.
+fn linger(stream: &mut TcpStream) {
+    let _ = stream.shutdown(Shutdown::Write);
+    let deadline = Instant::now() + LINGER;
+    let mut buf = vec![0u8; 64 << 10];
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() || stream.set_read_timeout(Some(left)).is_err() {
+            return;
+        }
+        match stream.read(&mut buf) {
+            Ok(0) | Err(_) => return,
+            Ok(_) => {}
+        }
+    }
 }
 
 /// Serves calls until the client closes; the session and its slot are freed before the
