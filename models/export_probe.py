@@ -28,9 +28,15 @@ def export(model, args, names, out_name, path):
     onnx.checker.check_model(onnx.load(str(path)))
 
 
-def golden(path, feeds, prefix, out_dir=OUT):
+def golden(path, feeds, prefix, out_dir=OUT, exact=False):
+    """Runs `path` on `feeds` in onnxruntime and saves inputs and output as <prefix>_golden_*.npy.
+    `exact`: basic graph optimisations only, so a weight-compressed file runs as written (the
+    full level fuses DequantizeLinear + MatMul into an integer kernel that also rounds the
+    activations: 2.7e-3 off on the int8-weight ViT-T, which tract runs in f32)."""
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
+    if exact:
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_BASIC
     sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
     out = sess.run(None, feeds)[0]
     for k, v in feeds.items():

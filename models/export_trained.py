@@ -5,7 +5,9 @@ Run:  models/.venv/bin/python models/export_trained.py --system2 models/runs/sys
       models/.venv/bin/python models/export_trained.py --system2 models/runs/student/ckpt.pt \
           --variant student --steps 2 --steps-offset 250 --prediction v_prediction --name system2_student64 \
           --quant int8w   (the shipped schedule: 2 of the 4 distilled steps, 750 -> 250)
-      models/.venv/bin/python models/export_trained.py --system1 models/runs/system1/ckpt.pt
+      models/.venv/bin/python models/export_trained.py --system1 models/runs/system1/ckpt.pt [--quant int8w]
+      models/.venv/bin/python models/export_trained.py --quant-of system1_vit64 --quant int8w
+          (the int8-weight form of a model already exported, golden I/O on its golden inputs)
 Writes models/trained/<name>.onnx, <name>_golden_*.npy, MODEL_CARD_<name>.md, registers each
 file in manifest.json (which the host reads and checks), and optionally fp16 weights to resume
 training from (<name>.resume.pt).
@@ -207,17 +209,13 @@ def export_system2(a, out, rng, s):
     files = [p.name]
     if a.form != "fp32":
         quantize.compress_file(p, p, a.form)
-    golden(p, {"sample": sample, "timestep": t, "text": text}, name, out)
-    register(out, unet_entry(name, a.variant, s, a.steps, a.prediction, scale, a.steps_offset, form=a.form,
-                             params=N.n_params(unet)))
+    feeds = {"sample": sample, "timestep": t, "text": text}
+    golden(p, feeds, name, out)
+    entry = unet_entry(name, a.variant, s, a.steps, a.prediction, scale, a.steps_offset, form=a.form,
+                       params=N.n_params(unet))
+    register(out, entry)
     if a.quant:
-        q = out / f"{name}_{a.quant}.onnx"
-        quantize.compress_file(p, q, a.quant)
-        golden(q, {"sample": sample, "timestep": t, "text": text}, q.stem, out)
-        register(out, unet_entry(q.stem, f"{a.variant}-quant", s, a.steps, a.prediction, scale, a.steps_offset,
-                                 form=a.quant,
-                                 params=N.n_params(unet)))
-        files.append(q.name)
+        files.append(quant_form(out, entry, feeds, a.quant).name)
     f = flops(m, args)
     if a.resume_copy:
         torch.save({"model": {k: v.half() for k, v in unet.state_dict().items()}, "iter": ck["iter"], "log": ck["log"]},
@@ -230,15 +228,65 @@ def export_system2(a, out, rng, s):
 
 
 def export_vit_files(vit, a, out, rng, s):
-    """ONNX, golden I/O and manifest entry of a ViT-T: (name, onnx path, FLOPs per call)."""
+    """ONNX, golden I/O and manifest entry of a ViT-T (and its `--quant` form): (name, onnx
+    path, FLOPs per call)."""
     vit.eval()
     obs = rng.uniform(-1, 1, (1, C.VIT_IN_CHANNELS, s, s)).astype(np.float32)
     name = a.name1
     p = out / f"{name}.onnx"
     export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
     golden(p, {"obs": obs}, name, out)
-    register(out, vit_entry(name, s, params=N.n_params(vit)))
+    entry = vit_entry(name, s, params=N.n_params(vit))
+    register(out, entry)
+    if a.quant:
+        quant_form(out, entry, {"obs": obs}, a.quant)
     return name, p, flops(vit, (torch.from_numpy(obs),))
+
+
+def quant_form(out, entry, feeds, form):
+    """`<name>_<form>.onnx`: the fp32 file of manifest `entry` with its weights compressed
+    (quantize.py), golden I/O on `feeds` and a manifest entry of variant `<variant>-quant`."""
+    src = out / entry["file"]
+    if entry.get("form", "fp32") != "fp32":
+        raise SystemExit(f"{src}: its weights are already {entry['form']}; a -quant form compresses an fp32 file")
+    q = out / f"{src.stem}_{form}.onnx"
+    n = quantize.compress_file(src, q, form)
+    golden(q, feeds, q.stem, out, exact=True)
+    keep = {k: v for k, v in entry.items() if k not in ("sha256", "name", "file", "variant", "form")}
+    register(out, {"name": q.stem, "role": entry["role"], "variant": f"{entry['variant']}-quant", "file": q.name,
+                   **keep, "form": form})
+    print(f"{q.name}: {n} weight tensors {form}, {src.stat().st_size / 1e6:.1f} MB -> {q.stat().st_size / 1e6:.1f} MB")
+    return q
+
+
+def quant_of(a, out):
+    """`--quant-of NAME`: the `--quant` form of a model already in out/manifest.json, with
+    golden I/O on the golden inputs of NAME (so the two forms are compared on the same call)."""
+    m = json.loads((out / "manifest.json").read_text())
+    entry = next((e for e in m["models"] if e["name"] == a.quant_of), None)
+    if entry is None:
+        raise SystemExit(f"--quant-of {a.quant_of}: not in {out / 'manifest.json'} "
+                         f"(it has {', '.join(e['name'] for e in m['models'])})")
+    keys = (C.VIT_INPUT,) if entry["role"] == "system1" else C.UNET_INPUTS
+    feeds = {}
+    for k in keys:
+        f = out / f"{a.quant_of}_golden_{k}.npy"
+        if not f.exists():
+            raise SystemExit(f"--quant-of {a.quant_of}: no golden input {f}")
+        feeds[k] = np.load(f)
+    q = quant_form(out, entry, feeds, a.quant)
+    cp = out / f"MODEL_CARD_{a.quant_of}.md"
+    flag = "--system1" if entry["role"] == "system1" else "--model"
+    line = (f"- {a.quant} form: `{q.name}` (manifest variant `{entry['variant']}-quant`, `{flag} "
+            f"{entry['variant']}-quant`), {q.stat().st_size / 1e6:.1f} MB: {quantize.FORMS[a.quant]}; golden I/O "
+            f"`{q.stem}_golden_*.npy` (onnxruntime, basic graph optimisations); written by `models/export_trained.py "
+            f"--quant-of {a.quant_of} --quant {a.quant}`")
+    if cp.exists():
+        lines = [x for x in cp.read_text().splitlines() if not x.startswith(f"- {a.quant} form: ")]
+        at = next((i for i, x in enumerate(lines) if x.startswith("## ")), len(lines))
+        while at > 0 and not lines[at - 1].strip():
+            at -= 1
+        cp.write_text("\n".join(lines[:at] + [line] + lines[at:]) + "\n")
 
 
 def export_vit(a, out, rng, s, ck):
@@ -331,6 +379,7 @@ def main():
     ap.add_argument("--resume-copy", action="store_true", help="also write fp16 weights to resume training from")
     ap.add_argument("--system1", help="System-1 checkpoint (.pt)")
     ap.add_argument("--name1", default="system1_vit64")
+    ap.add_argument("--quant-of", help="a model already in the manifest (its name): write its --quant form only")
     ap.add_argument("--lineage", action="append", default=[],
                     help="a line for the model cards, e.g. which exported model acted in a DAgger dataset")
     ap.add_argument("--out", default=str(OUT))
@@ -344,6 +393,10 @@ def main():
         export_system2(a, out, rng, C.PROFILE_64)
     if a.system1:
         export_system1(a, out, rng, C.PROFILE_64)
+    if a.quant_of:
+        if not a.quant:
+            raise SystemExit("--quant-of needs --quant int8w|fp16w")
+        quant_of(a, out)
 
 
 if __name__ == "__main__":

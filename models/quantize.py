@@ -19,6 +19,13 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
+# What each form is, in a model card's words.
+FORMS = {
+    "int8w": "per-output-channel symmetric int8 weights of every Conv / MatMul / Gemm, f32 compute (tract folds "
+             "the dequantisation at load)",
+    "fp16w": "fp16 weights of every Conv / MatMul / Gemm, f32 compute",
+}
+
 
 def weight_axes(model):
     """initialiser name -> output-channel axis, for the weights of Conv / MatMul / Gemm."""

@@ -29,7 +29,13 @@ fn bench(c: &mut Criterion) {
         listen: "127.0.0.1:0".into(),
         policy: PolicyName::Sys1Only,
         ltm: LtmArgs {
-            model: ModelArgs { model: "motion".into(), steps: None, steps_offset: None, models: default_models_dir() },
+            model: ModelArgs {
+                model: "motion".into(),
+                system1: "vit".into(),
+                steps: None,
+                steps_offset: None,
+                models: default_models_dir(),
+            },
             prev_flow: PrevMotionSource::Zero,
             k: 10,
             model_threads: 1,

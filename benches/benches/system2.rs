@@ -83,17 +83,21 @@ fn system2_forecast_64(c: &mut Criterion) {
     g.finish();
 }
 
+/// The ViT-T in its two shipped forms: fp32 weights and int8 weights (f32 compute: tract folds
+/// the dequantisation at load).
 fn vit_t_action_64(c: &mut Criterion) {
     let shape = PROFILE_64;
-    let mut vit = match TractVit::load(repo().join("models/trained/system1_vit64.onnx"), shape) {
-        Ok(v) => v,
-        Err(e) => panic!("{e}"),
-    };
     let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
     let mut a = [0.0f32; ACTION_DIM];
     let mut g = c.benchmark_group("vit_t_action_64");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("tract_f32", |b| b.iter(|| vit.act(black_box(&obs), &mut a)));
+    for (label, file) in [("tract_f32", "system1_vit64.onnx"), ("tract_int8w", "system1_vit64_int8w.onnx")] {
+        let mut vit = match TractVit::load(repo().join("models/trained").join(file), shape) {
+            Ok(v) => v,
+            Err(e) => panic!("{file}: {e}"),
+        };
+        g.bench_function(label, |b| b.iter(|| vit.act(black_box(&obs), &mut a)));
+    }
     g.finish();
 }
 

@@ -31,7 +31,13 @@ fn dataset(tag: &str) -> PathBuf {
 fn args(data: &Path, model: &str) -> Args {
     Args {
         data: data.to_owned(),
-        model: ModelArgs { model: model.into(), steps: None, steps_offset: None, models: default_models_dir() },
+        model: ModelArgs {
+            model: model.into(),
+            system1: "vit".into(),
+            steps: None,
+            steps_offset: None,
+            models: default_models_dir(),
+        },
         seed: 0,
         threads: Some(1),
         json: None,

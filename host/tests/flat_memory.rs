@@ -25,7 +25,13 @@ fn sentences_and_controller_lifetimes_leave_the_heap_flat() {
     // LTM-H on the oracle with the core's flow: no network to load per controller, but every
     // buffer a controller has (forecast, previous motion, start frame, flow scratch)
     let args = LtmArgs {
-        model: ModelArgs { model: "oracle".into(), steps: None, steps_offset: None, models: default_models_dir() },
+        model: ModelArgs {
+            model: "oracle".into(),
+            system1: "vit".into(),
+            steps: None,
+            steps_offset: None,
+            models: default_models_dir(),
+        },
         prev_flow: PrevMotionSource::Core,
         k: 10,
         model_threads: 1,

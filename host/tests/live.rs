@@ -18,7 +18,13 @@ use ltm_sim::{CAMERAS, Renderer, Task, View, play};
 
 fn ltm() -> LtmArgs {
     LtmArgs {
-        model: ModelArgs { model: "motion".into(), steps: None, steps_offset: None, models: default_models_dir() },
+        model: ModelArgs {
+            model: "motion".into(),
+            system1: "vit".into(),
+            steps: None,
+            steps_offset: None,
+            models: default_models_dir(),
+        },
         prev_flow: PrevMotionSource::Core,
         k: 10,
         model_threads: 1,

@@ -8,6 +8,7 @@ fn args(steps: usize, prev_flow: PrevMotionSource) -> LtmArgs {
     LtmArgs {
         model: ModelArgs {
             model: "teacher".into(),
+            system1: "vit".into(),
             steps: Some(steps),
             steps_offset: None,
             models: default_models_dir(),
@@ -63,6 +64,23 @@ fn a_model_that_is_not_in_the_manifest_is_refused() {
     a.model.models = std::env::temp_dir().join("ltm-no-manifest-here");
     let e = Factory::new(Variant::LtmH, &a, 64).unwrap_err();
     assert!(format!("{e:#}").contains("manifest"), "{e:#}");
+    let mut a = args(2, PrevMotionSource::Zero);
+    a.model.system1 = "no-such-vit".into();
+    let e = Factory::new(Variant::LtmS, &a, 64).unwrap_err();
+    let m = format!("{e:#}");
+    assert!(m.contains("no system1 model \"no-such-vit\"") && m.contains("vit-quant (64 px)"), "{m}");
+}
+
+#[test]
+fn the_int8_weight_vit_is_the_one_chosen_and_acts_like_the_fp32_one() {
+    let mut a = args(2, PrevMotionSource::Zero);
+    let (fp32, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
+    a.model.system1 = "vit-quant".into();
+    let (int8w, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
+    assert_ne!(fp32, int8w, "--system1 vit-quant ran the fp32 file");
+    let d = fp32.iter().flatten().zip(int8w.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    println!("first 5 actions, int8w vs fp32: max abs diff {d:.4}");
+    assert!(d < 0.05, "int8 weights moved an action by {d}");
 }
 
 #[test]

@@ -15,7 +15,13 @@ use ltm_sim::{Env, Policy, Renderer, Task};
 
 fn ltm(model: &str) -> LtmArgs {
     LtmArgs {
-        model: ModelArgs { model: model.into(), steps: None, steps_offset: None, models: default_models_dir() },
+        model: ModelArgs {
+            model: model.into(),
+            system1: "vit".into(),
+            steps: None,
+            steps_offset: None,
+            models: default_models_dir(),
+        },
         prev_flow: PrevMotionSource::Core,
         k: 10,
         model_threads: 1,

@@ -80,7 +80,13 @@ fn eight_clients_many_sessions_and_sentences_leave_the_heap_flat() {
         listen: "127.0.0.1:0".into(),
         policy: PolicyName::LtmS,
         ltm: LtmArgs {
-            model: ModelArgs { model: "motion".into(), steps: None, steps_offset: None, models: default_models_dir() },
+            model: ModelArgs {
+                model: "motion".into(),
+                system1: "vit".into(),
+                steps: None,
+                steps_offset: None,
+                models: default_models_dir(),
+            },
             prev_flow: PrevMotionSource::Core,
             k: 10,
             model_threads: 1,

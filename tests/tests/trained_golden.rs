@@ -38,7 +38,7 @@ fn every_manifest_model_matches_onnxruntime() {
                 assert!(err <= 5e-3, "{stem}: max abs err {err}");
             }
             "system1" => {
-                m.system1(e.size).unwrap();
+                m.system1(&e.variant, e.size).unwrap();
                 let mut vit = TractVit::load(&e.path, PROFILE_64).unwrap();
                 let obs = arr(&dir, &format!("{stem}_golden_obs.npy"));
                 let want = arr(&dir, &format!("{stem}_golden_out.npy"));

@@ -199,9 +199,10 @@ impl Manifest {
         Ok(e)
     }
 
-    /// The System-1 ViT-T at `size`, checked against the core's contract.
-    pub fn system1(&self, size: usize) -> Result<ModelEntry> {
-        let e = self.find("system1", None, size)?;
+    /// The System-1 ViT-T of `variant` (`vit`, `vit-quant`) at `size`, checked against the
+    /// core's contract.
+    pub fn system1(&self, variant: &str, size: usize) -> Result<ModelEntry> {
+        let e = self.find("system1", Some(variant), size)?;
         let want = Contract { in_channels: VIT_IN_CHANNELS, out_channels: ACTION_DIM, text_dim: None };
         if e.contract != want {
             bail!("{}: exported for {:?}, the core expects {want:?}", e.name, e.contract);

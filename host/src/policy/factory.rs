@@ -220,7 +220,7 @@ impl Factory {
         };
         let vit = match variant {
             Variant::LtmH | Variant::LtmPlanar => None,
-            _ => Some(manifest.system1(size)?),
+            _ => Some(manifest.system1(&m.system1, size)?),
         };
         let schedule = match &unet {
             Some(u) => u.schedule(m.steps, m.steps_offset)?,

@@ -128,6 +128,10 @@ pub struct ModelArgs {
     /// of the expert's next k steps: System 1's ceiling).
     #[arg(long, default_value = "motion")]
     pub model: String,
+    /// System-1 ViT-T (ltm-s, sys1-only): a `variant` from the manifest (vit: fp32 weights;
+    /// vit-quant: int8 weights, f32 compute).
+    #[arg(long, default_value = "vit")]
+    pub system1: String,
     /// DDIM steps; default: the step count the manifest gives the model.
     #[arg(long)]
     pub steps: Option<usize>,
