@@ -63,8 +63,8 @@ def unet_entry(name, variant, size, steps, prediction, signal_scale, steps_offse
                          "text_dim": C.TEXT_EMBED_DIM}, **extra}
 
 
-def vit_entry(name, size, **extra):
-    return {"name": name, "role": "system1", "variant": "vit", "file": f"{name}.onnx", "size": size,
+def vit_entry(name, size, variant="vit", **extra):
+    return {"name": name, "role": "system1", "variant": variant, "file": f"{name}.onnx", "size": size,
             "contract": {"in_channels": C.VIT_IN_CHANNELS, "out_channels": C.ACTION_DIM}, **extra}
 
 
@@ -236,7 +236,7 @@ def export_vit_files(vit, a, out, rng, s):
     p = out / f"{name}.onnx"
     export(vit, (torch.from_numpy(obs),), (C.VIT_INPUT,), C.VIT_OUTPUT, p)
     golden(p, {"obs": obs}, name, out)
-    entry = vit_entry(name, s, params=N.n_params(vit))
+    entry = vit_entry(name, s, a.variant1, params=N.n_params(vit))
     register(out, entry)
     if a.quant:
         quant_form(out, entry, {"obs": obs}, a.quant)
@@ -304,7 +304,8 @@ def export_vit(a, out, rng, s, ck):
         f"{c['depth']} layers, {c['heads']} heads; output tanh of [dx, dy, dz] and tanh(z/2) of the grip logit z",
         f"- training (`models/train_vit.py`): {ck['iter']} iterations, batch {ta['batch']}, lr {ta['lr']} (cosine cool-down "
         f"over the last {ta['cooldown']:g} of {ta['iters']}), fp32, EMA {ta['ema']} (exported); Huber (delta "
-        f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input [exact y(i,i+k), x_i, "
+        f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input "
+        f"[{'zero motion (--no-motion: the sys1-only baseline)' if ta.get('no_motion') else 'exact y(i,i+k)'}, x_i, "
         "x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
         "the shadow expert's, with its motion from the visited x_i)",
         f"- data: System-1 shards `{ta['shards']}`, validation `{ta['val_shards']}` (models/shard_data.py --system1)",
@@ -379,6 +380,8 @@ def main():
     ap.add_argument("--resume-copy", action="store_true", help="also write fp16 weights to resume training from")
     ap.add_argument("--system1", help="System-1 checkpoint (.pt)")
     ap.add_argument("--name1", default="system1_vit64")
+    ap.add_argument("--variant1", default="vit",
+                    help="manifest variant of the ViT-T (`host --system1`); vit-no-motion for a --no-motion run")
     ap.add_argument("--quant-of", help="a model already in the manifest (its name): write its --quant form only")
     ap.add_argument("--lineage", action="append", default=[],
                     help="a line for the model cards, e.g. which exported model acted in a DAgger dataset")

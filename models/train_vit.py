@@ -18,6 +18,8 @@ page cache and shards recorded while training runs join it. Validation: `--val` 
 
 Run:  models/.venv/bin/python models/train_vit.py --shards models/data/s1/train \\
           --val-shards models/data/s1/val --out models/runs/vit --threads 1
+`--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
+zero in every input, as `host eval --policy sys1-only` feeds them.
 Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
 `--stop-after-minutes`; `--resume out/ckpt.pt` continues where it stopped.
 """
@@ -174,6 +176,8 @@ def main():
     ap.add_argument("--init", default=None, help="start from this checkpoint's weights (fresh optimiser, iteration 0)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--stop-after-minutes", type=float, default=None, help="checkpoint and exit after this long")
+    ap.add_argument("--no-motion", action="store_true",
+                    help="zero the motion channels of every input: the sys1-only baseline, trained as it is run")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -199,6 +203,9 @@ def main():
         model.load_state_dict(T.float_weights(ck))
         ema.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
         if a.resume:
+            if ck.get("args", {}).get("no_motion", False) != a.no_motion:
+                raise SystemExit(f"{a.resume}: trained with no_motion={ck['args'].get('no_motion', False)}, "
+                                 f"resumed with --no-motion {a.no_motion}")
             start, log, opt_state = ck.get("iter", 0), ck.get("log", []), ck.get("opt")
             print(f"resumed at {start} from {a.resume}", flush=True)
     for p in ema.parameters():
@@ -212,6 +219,8 @@ def main():
     print(f"model: {N.n_params(model):,} params, {config}", flush=True)
 
     vo, va = val_pool.batch(a.val, np.random.default_rng(12345))
+    if a.no_motion:
+        vo[:, :2] = 0
 
     def checkpoint(it):
         rec = {"iter": it, "wall_s": wall0 + time.time() - t_start, **metrics(ema, vo, va, a.huber)}
@@ -232,6 +241,8 @@ def main():
             lr *= 0.5 * (1 + math.cos(math.pi * (it - cool_at) / max(1, a.iters - cool_at)))
         T.set_lr(opt, lr)
         obs, act = pool.batch(a.batch, rng)
+        if a.no_motion:
+            obs[:, :2] = 0
         trans, grip = losses(model.raw(obs), act, a.huber)
         loss = trans + a.grip_weight * grip
         opt.zero_grad(set_to_none=True)
