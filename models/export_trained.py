@@ -330,6 +330,8 @@ def export_system1(a, out, rng, s):
     ck = torch.load(a.system1, map_location="cpu")
     if "ema" in ck:
         return export_vit(a, out, rng, s, ck)
+    if "config" in ck:  # a `train_vit.py` resume file (`--resume-copy`): its weights are the EMA's
+        return export_vit(a, out, rng, s, {**ck, "ema": ck["model"]})
     vit = N.VitT(s)
     vit.load_state_dict(T.float_weights(ck))
     name, p, f = export_vit_files(vit, a, out, rng, s)
