@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ltm_host::cli::serve::{Args, bind};
-use ltm_host::policy::{LtmArgs, ModelArgs, PolicyName, PrevMotionSource, default_models_dir};
+use ltm_host::policy::{LtmArgs, ModelArgs, PolicyName, PrevMotionSource};
 use ltm_host::serve::client::Client;
 use ltm_host::serve::msgpack::{self, Encoder, Value};
 use ltm_host::serve::wire::{self, Dtype};
@@ -28,18 +28,7 @@ fn bench(c: &mut Criterion) {
     let a = Args {
         listen: "127.0.0.1:0".into(),
         policy: PolicyName::Sys1Only,
-        ltm: LtmArgs {
-            model: ModelArgs {
-                model: "motion".into(),
-                system1: "vit".into(),
-                steps: None,
-                steps_offset: None,
-                models: default_models_dir(),
-            },
-            prev_flow: PrevMotionSource::Zero,
-            k: 10,
-            model_threads: 1,
-        },
+        ltm: LtmArgs { model: ModelArgs::new("motion"), prev_flow: PrevMotionSource::Zero, k: 10, model_threads: 1 },
         size: 64,
         max_sessions: 2,
         max_message_mb: 16,

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use ltm_host::cli::eval_forecast::{self, Args, evaluate};
-use ltm_host::policy::{ModelArgs, default_models_dir};
+use ltm_host::policy::ModelArgs;
 use ltm_sim::Task;
 use ltm_sim::dataset::{RecordConfig, record};
 
@@ -29,19 +29,7 @@ fn dataset(tag: &str) -> PathBuf {
 }
 
 fn args(data: &Path, model: &str) -> Args {
-    Args {
-        data: data.to_owned(),
-        model: ModelArgs {
-            model: model.into(),
-            system1: "vit".into(),
-            steps: None,
-            steps_offset: None,
-            models: default_models_dir(),
-        },
-        seed: 0,
-        threads: Some(1),
-        json: None,
-    }
+    Args { data: data.to_owned(), model: ModelArgs::new(model), seed: 0, threads: Some(1), json: None }
 }
 
 #[test]

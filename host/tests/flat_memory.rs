@@ -8,7 +8,7 @@
 
 use half::f16;
 use ltm_host::policy::factory::TEXT_CACHE;
-use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, default_models_dir};
+use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant};
 use ltm_models::text::{Embedding, TEXT_LEN, TextCache};
 use ltm_sim::Task;
 
@@ -24,18 +24,7 @@ const SLACK: i64 = 32 * 1024;
 fn sentences_and_controller_lifetimes_leave_the_heap_flat() {
     // LTM-H on the oracle with the core's flow: no network to load per controller, but every
     // buffer a controller has (forecast, previous motion, start frame, flow scratch)
-    let args = LtmArgs {
-        model: ModelArgs {
-            model: "oracle".into(),
-            system1: "vit".into(),
-            steps: None,
-            steps_offset: None,
-            models: default_models_dir(),
-        },
-        prev_flow: PrevMotionSource::Core,
-        k: 10,
-        model_threads: 1,
-    };
+    let args = LtmArgs { model: ModelArgs::new("oracle"), prev_flow: PrevMotionSource::Core, k: 10, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &args, 64).unwrap();
 
     // controllers: built and dropped, and pooled through episode policies

@@ -13,22 +13,11 @@ use ltm_host::camera::files::{AnimSource, DirSource};
 use ltm_host::camera::sim::SimRig;
 use ltm_host::camera::synthetic::{SynthFault, SyntheticSource};
 use ltm_host::live::{self, LiveOpts, LiveSummary, OnLoss, Rig};
-use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, default_models_dir};
+use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource};
 use ltm_sim::{CAMERAS, Renderer, Task, View, play};
 
 fn ltm() -> LtmArgs {
-    LtmArgs {
-        model: ModelArgs {
-            model: "motion".into(),
-            system1: "vit".into(),
-            steps: None,
-            steps_offset: None,
-            models: default_models_dir(),
-        },
-        prev_flow: PrevMotionSource::Core,
-        k: 10,
-        model_threads: 1,
-    }
+    LtmArgs { model: ModelArgs::new("motion"), prev_flow: PrevMotionSource::Core, k: 10, model_threads: 1 }
 }
 
 fn opts(instruction: &str, seed: u64, frames: Option<u64>) -> LiveOpts {

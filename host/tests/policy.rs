@@ -5,18 +5,7 @@ use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, d
 use ltm_sim::{Env, Policy, Renderer, Task};
 
 fn args(steps: usize, prev_flow: PrevMotionSource) -> LtmArgs {
-    LtmArgs {
-        model: ModelArgs {
-            model: "teacher".into(),
-            system1: "vit".into(),
-            steps: Some(steps),
-            steps_offset: None,
-            models: default_models_dir(),
-        },
-        prev_flow,
-        k: 5,
-        model_threads: 1,
-    }
+    LtmArgs { model: ModelArgs { steps: Some(steps), ..ModelArgs::new("teacher") }, prev_flow, k: 5, model_threads: 1 }
 }
 
 /// The first `n` actions of an episode under `variant`, and the System-2 call count.

@@ -6,7 +6,7 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use ltm_host::cli::serve::{Args, bind};
-use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PolicyName, PrevMotionSource, default_models_dir};
+use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PolicyName, PrevMotionSource};
 use ltm_host::serve::client::{Client, RemotePolicy};
 use ltm_host::serve::msgpack::{self, Encoder, Value};
 use ltm_host::serve::server::Stopper;
@@ -14,18 +14,7 @@ use ltm_host::serve::wire::{self, Dtype};
 use ltm_sim::{Env, Policy, Renderer, Task};
 
 fn ltm(model: &str) -> LtmArgs {
-    LtmArgs {
-        model: ModelArgs {
-            model: model.into(),
-            system1: "vit".into(),
-            steps: None,
-            steps_offset: None,
-            models: default_models_dir(),
-        },
-        prev_flow: PrevMotionSource::Core,
-        k: 10,
-        model_threads: 1,
-    }
+    LtmArgs { model: ModelArgs::new(model), prev_flow: PrevMotionSource::Core, k: 10, model_threads: 1 }
 }
 
 struct Running {

@@ -10,7 +10,7 @@
 use std::time::Instant;
 
 use ltm_host::cli::serve::{Args, bind};
-use ltm_host::policy::{LtmArgs, ModelArgs, PolicyName, PrevMotionSource, default_models_dir};
+use ltm_host::policy::{LtmArgs, ModelArgs, PolicyName, PrevMotionSource};
 use ltm_host::serve::client::Client;
 use ltm_host::serve::msgpack::{self, Encoder};
 use ltm_host::serve::wire::{self, Dtype};
@@ -79,18 +79,7 @@ fn eight_clients_many_sessions_and_sentences_leave_the_heap_flat() {
     let a = Args {
         listen: "127.0.0.1:0".into(),
         policy: PolicyName::LtmS,
-        ltm: LtmArgs {
-            model: ModelArgs {
-                model: "motion".into(),
-                system1: "vit".into(),
-                steps: None,
-                steps_offset: None,
-                models: default_models_dir(),
-            },
-            prev_flow: PrevMotionSource::Core,
-            k: 10,
-            model_threads: 1,
-        },
+        ltm: LtmArgs { model: ModelArgs::new("motion"), prev_flow: PrevMotionSource::Core, k: 10, model_threads: 1 },
         size: 64,
         max_sessions: CLIENTS,
         max_message_mb: 16,

@@ -144,6 +144,21 @@ pub struct ModelArgs {
     pub models: PathBuf,
 }
 
+impl ModelArgs {
+    /// `--model model` with every other flag at its default, as a command line without them
+    /// gives it (the defaults live only in the attributes above).
+    pub fn new(model: &str) -> Self {
+        #[derive(clap::Parser)]
+        struct Only {
+            #[command(flatten)]
+            args: ModelArgs,
+        }
+        let mut a = <Only as clap::Parser>::parse_from(["ltm"]).args;
+        a.model = model.into();
+        a
+    }
+}
+
 /// Controller options shared by `host run` and `host eval`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct LtmArgs {
