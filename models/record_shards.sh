@@ -18,6 +18,7 @@ if [ "${1:-}" = --system1 ]; then
 fi
 first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}
 host="$here/../target/release/host"
+mkdir -p "$here/data"
 [ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
 for ((s = first; s < end; s += chunk)); do
   e=$(( s + chunk < end ? s + chunk : end ))
