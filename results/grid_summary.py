@@ -39,7 +39,8 @@ TASKS, CAMERAS, SEEDS = [], [], []
 FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit)"
-S1 = "ViT-T"
+S1 = "ViT-T (DAgger round 2, session 18)"
+S1_PREV = "previous ViT-T (shipped until session 18)"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
@@ -47,9 +48,9 @@ ROWS = [
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1,
+    ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("sys1-only", "only learned System 1", "none (zero motion)", S1, "sys1-only"),
+    ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
     ("ltm-h_student_prev-zero", "LTM-H, prev motion zero", "student, 2 calls, previous motion always zero", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=zero k=10"),
     ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
@@ -59,6 +60,8 @@ ROWS = [
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-prev", "LTM-S, oracle motion, previous ViT-T", "exact motion of the expert's next k steps",
+     S1_PREV, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
 ]
 
 
@@ -229,6 +232,12 @@ def summary(rows):
         return f"motion − student = {100 * (ka - kb) / n:+.1f} points" + (", within chance" if p >= 0.05 else "")
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)", gain)
+
+    def vit_gain(ka, kb, n, p):
+        return f"new − previous = {100 * (ka - kb) / n:+.1f} points" + (", within chance" if p >= 0.05 else "")
+
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
+            "(LTM-S, oracle motion)", vit_gain)
     compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
     compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
     compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)

@@ -49,6 +49,8 @@ declare -A E=(
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
+  # grid/ltm-s_oracle_vit-prev is the same row of the ViT-T shipped until session 18; its file is in git
+  # (`git show bdf1f0e:models/trained/system1_vit64.onnx`), its sha256 in the row's log header
   [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"
