@@ -84,7 +84,9 @@ fn system2_forecast_64(c: &mut Criterion) {
 }
 
 /// The ViT-T in its two shipped forms: fp32 weights and int8 weights (f32 compute: tract folds
-/// the dequantisation at load).
+/// the dequantisation at load), each on one and on two threads (tract's multithreaded matrix
+/// products, ltm-core's `tract-threads` feature). The one-thread ids are the ones earlier
+/// sessions measured (`tract_f32`, `tract_int8w`).
 fn vit_t_action_64(c: &mut Criterion) {
     let shape = PROFILE_64;
     let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
@@ -92,11 +94,15 @@ fn vit_t_action_64(c: &mut Criterion) {
     let mut g = c.benchmark_group("vit_t_action_64");
     g.throughput(Throughput::Elements(1));
     for (label, file) in [("tract_f32", "system1_vit64.onnx"), ("tract_int8w", "system1_vit64_int8w.onnx")] {
-        let mut vit = match TractVit::load(repo().join("models/trained").join(file), shape) {
-            Ok(v) => v,
-            Err(e) => panic!("{file}: {e}"),
-        };
-        g.bench_function(label, |b| b.iter(|| vit.act(black_box(&obs), &mut a)));
+        for threads in [1usize, 2] {
+            let opts = RunnerOptions { threads };
+            let mut vit = match TractVit::load_with(repo().join("models/trained").join(file), shape, &opts) {
+                Ok(v) => v,
+                Err(e) => panic!("{file}: {e}"),
+            };
+            let id = if threads == 1 { label.to_string() } else { format!("{label}_threads_{threads}") };
+            g.bench_function(id, |b| b.iter(|| vit.act(black_box(&obs), &mut a)));
+        }
     }
     g.finish();
 }

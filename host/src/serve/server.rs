@@ -271,10 +271,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
     let Some(slot) = Count::enter(shared, Counter::Sessions, limits.max_sessions) else {
         let n = limits.max_sessions;
         let msg = format!("server busy: all {n} sessions in use (--max-sessions {n}); try again later");
-        let _ = ws.send(Message::text(msg.clone()));
-        let _ = ws.close(Some(CloseFrame { code: CloseCode::Again, reason: "server busy".into() }));
-        let _ = ws.flush();
-        linger(&mut ws.get_mut().inner);
+        refuse(&mut ws, msg.clone(), CloseCode::Again, "server busy");
         anyhow::bail!("{msg}");
     };
     shared.served.fetch_add(1, Ordering::SeqCst);
@@ -282,10 +279,7 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
     let session = match Session::new(shared.factory.clone(), shared.calib.clone()) {
         Ok(s) => s,
         Err(e) => {
-            let _ = ws.send(Message::text(format!("server error: {e:#}")));
-            let _ = ws.close(Some(CloseFrame { code: CloseCode::Error, reason: "server error".into() }));
-            let _ = ws.flush();
-            linger(&mut ws.get_mut().inner);
+            refuse(&mut ws, format!("server error: {e:#}"), CloseCode::Error, "server error");
             return Err(e);
         }
     };
@@ -294,6 +288,16 @@ fn connection(mut stream: TcpStream, shared: &Arc<Shared>, handshake: Count) -> 
         linger(&mut ws.get_mut().inner);
     }
     served
+}
+
+/// Closes a session before it serves: the reason as a text frame, a close frame, then
+/// [`linger`]. Send errors are ignored: the client may already be gone, and the caller
+/// reports the reason either way.
+fn refuse(ws: &mut WebSocket<Replay<TcpStream>>, text: String, code: CloseCode, reason: &'static str) {
+    let _ = ws.send(Message::text(text));
+    let _ = ws.close(Some(CloseFrame { code, reason: reason.into() }));
+    let _ = ws.flush();
+    linger(&mut ws.get_mut().inner);
 }
 
 /// The server's half of a close it starts (a refused message, an idle client, an internal
