@@ -228,16 +228,15 @@ def summary(rows):
 
     compare("ltm-s_student", "sys1-only", "LTM-S beats `sys1-only`", beats)
     compare("ltm-h_student", "sys1-only", "LTM-H beats `sys1-only`", beats)
-    def gain(ka, kb, n, p):
-        return f"motion − student = {100 * (ka - kb) / n:+.1f} points" + (", within chance" if p >= 0.05 else "")
+    def gain(what):
+        """A verdict: the first row's lead over the second, in points, named `what`."""
+        return lambda ka, kb, n, p: (f"{what} = {100 * (ka - kb) / n:+.1f} points"
+                                     + (", within chance" if p >= 0.05 else ""))
 
-    compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)", gain)
-
-    def vit_gain(ka, kb, n, p):
-        return f"new − previous = {100 * (ka - kb) / n:+.1f} points" + (", within chance" if p >= 0.05 else "")
-
+    compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
+            gain("motion − student"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
-            "(LTM-S, oracle motion)", vit_gain)
+            "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
     compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
     compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)
