@@ -35,8 +35,13 @@ the ViT-T's x_(i+j) runs over the whole window, and the action of every control 
   act_start.npy int64   [E]            first row of each episode's actions
   ep_start.npy  int64   [E]            first frame of each episode
   ep_task.npy   int32   [E]            task of each episode (index into meta.json `task_names`)
+  seen_flow.npy float16 [F, 2, H, W]   only in a DAgger recording whose policy had a System 2
+                                       (`seen: true`): the forecast its System 1 acted on at the
+                                       frame, model space
+  seen_rgb.npy  uint8   [F, H, W, 3]   the frame that forecast was made from (x_i)
+  seen_j.npy    int32   [F]            control steps since that forecast (j)
   meta.json  {kind: system1, size, k_frames, frame_stride, motion_range, task_names, episodes,
-              relabelled, seeds, frames}
+              relabelled, seeds, frames, seen}
 """
 import argparse
 import hashlib
@@ -105,6 +110,8 @@ def pack_system1(group):
     """System 1's arrays and meta of one shard (`--system1`, layout in the module docstring), or
     None if no episode is kept. Every frame is kept (x_(i+j) runs over the whole window)."""
     rgbs, flows, steps, eps, acts, act_start, ep_frames, tasks = [], [], [], [], [], [], [], []
+    seen = {"seen_flow": [], "seen_rgb": [], "seen_j": []}
+    with_seen = None
     names, seeds, task_names, relabelled, k_frames, stride, n_act, n_frames = [], [], [], [], None, None, 0, 0
     for d in group:
         meta = json.loads((d / "meta.json").read_text())
@@ -121,6 +128,18 @@ def pack_system1(group):
         fs = np.asarray(meta["frame_steps"], np.int32)
         if len(fs) != len(rgb) or flow.shape[0] != len(rgb):
             raise ValueError(f"{d}: {len(rgb)} frames, {flow.shape[0]} motions, {len(fs)} frame steps")
+        has = (d / "seen_flow.npy").exists()
+        if with_seen is not None and has != with_seen:
+            raise ValueError(f"{d}: {'has' if has else 'lacks'} seen_flow.npy, unlike the episodes before it in this shard "
+                             "(shard a DAgger root that kept what System 1 saw apart from the others)")
+        with_seen = has
+        if has:
+            sf, sr, sj = (np.load(d / f"seen_{k}.npy") for k in ("flow", "rgb", "j"))
+            if sf.shape != flow.shape or sr.shape != rgb.shape or sj.shape != (len(rgb),):
+                raise ValueError(f"{d}: seen_flow {sf.shape}, seen_rgb {sr.shape}, seen_j {sj.shape} do not match {len(rgb)} frames")
+            seen["seen_flow"].append(((sf - 0.5) * 2).astype(np.float16))
+            seen["seen_rgb"].append(sr)
+            seen["seen_j"].append(sj.astype(np.int32))
         if meta["task"] not in task_names:
             task_names.append(meta["task"])
         e = len(names)
@@ -137,9 +156,11 @@ def pack_system1(group):
               "episode": np.concatenate(eps), "actions": np.concatenate(acts),
               "act_start": np.asarray(act_start, np.int64), "ep_start": np.asarray(ep_frames, np.int64),
               "ep_task": np.asarray(tasks, np.int32)}
+    if with_seen:
+        arrays.update({k: np.concatenate(v) for k, v in seen.items()})
     meta = {"kind": "system1", "size": int(rgbs[0].shape[1]), "k_frames": k_frames, "frame_stride": stride,
             "motion_range": C.MOTION_RANGE, "task_names": task_names, "episodes": names,
-            "relabelled": relabelled, "seeds": sorted(set(seeds)), "frames": n_frames}
+            "relabelled": relabelled, "seeds": sorted(set(seeds)), "frames": n_frames, "seen": bool(with_seen)}
     return arrays, meta
 
 

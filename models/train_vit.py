@@ -18,6 +18,9 @@ page cache and shards recorded while training runs join it. Validation: `--val` 
 
 Run:  models/.venv/bin/python models/train_vit.py --shards models/data/s1/train \\
           --val-shards models/data/s1/val --out models/runs/vit --threads 1
+`--seen-prob P` uses, in shards of a DAgger recording whose policy had a System 2 (`host sim record
+--policy ltm-s --model motion`), the forecast its System 1 acted on as the motion of a share P of
+their pairs: [forecast made at x_i, x_i, the recorded frame], the loop's input at that step.
 `--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
 zero in every input, as `host eval --policy sys1-only` feeds them.
 Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
@@ -41,9 +44,11 @@ class FramePool:
     """(obs, action) pairs from memory-mapped System-1 shards; `rescan()` adds new shards."""
 
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
+    SEEN = ("seen_flow", "seen_rgb", "seen_j")
 
-    def __init__(self, roots):
+    def __init__(self, roots, seen_prob=0.0):
         self.roots = T.shard_roots(roots)
+        self.seen_prob = seen_prob
         self.shards, self.names, self.weights = [], set(), []
         self.k_frames = None
         self.rescan()
@@ -64,7 +69,8 @@ class FramePool:
                 if self.k_frames is not None and m["k_frames"] != self.k_frames:
                     raise SystemExit(f"{d}: k_frames {m['k_frames']} != {self.k_frames} of the other shards")
                 self.k_frames = m["k_frames"]
-                s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in self.KEYS}
+                keys = self.KEYS + (self.SEEN if m.get("seen") else ())
+                s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in keys}
                 s["meta"] = m
                 # small per-frame arrays in memory: the sampler reads them every pair
                 for k in ("step", "episode", "act_start", "ep_start"):
@@ -84,7 +90,9 @@ class FramePool:
         relab = sum(sum(s["meta"]["relabelled"]) for s in self.shards)
         seeds = sorted({x for s in self.shards for x in s["meta"]["seeds"]})
         span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
-        return f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled), {int(self.sizes.sum())} frames, {span}"
+        seen = sum(len(s["step"]) for s in self.shards if "seen_flow" in s)
+        return (f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled), {int(self.sizes.sum())} frames "
+                f"({seen} with the forecast System 1 saw), {span}")
 
     def pair(self, s, rng):
         """(frame i, frame i+j, action row) of one random pair of shard s."""
@@ -96,6 +104,14 @@ class FramePool:
             if ij < s["ep_end"][e] and s["step"][ij] < s["n_act"][e]:
                 return i, ij, int(s["act_start"][e] + s["step"][ij])
 
+    def seen_pair(self, s, rng):
+        """(frame, action row) of one random frame of shard s that was acted on."""
+        while True:
+            t = int(rng.integers(len(s["step"])))
+            e = int(s["episode"][t])
+            if s["step"][t] < s["n_act"][e]:
+                return t, int(s["act_start"][e] + s["step"][t])
+
     def batch(self, n, rng):
         """obs [n, 8, H, W] ([y, x_i, x_(i+j)] in [-1, 1]) and actions [n, 4]."""
         p = self.sizes * np.array(self.weights)
@@ -103,10 +119,18 @@ class FramePool:
         obs, act = [], []
         for si in which:
             s = self.shards[si]
-            i, ij, a = self.pair(s, rng)
-            x0 = s["rgb"][i].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
-            x1 = s["rgb"][ij].transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
-            obs.append(np.concatenate([s["flow"][i].astype(np.float32), x0, x1], 0))
+            if "seen_flow" in s and rng.random() < self.seen_prob:
+                # what the loop gave System 1 at this frame: the forecast, its frame x_i, and
+                # this frame as x_(i+j)
+                t, a = self.seen_pair(s, rng)
+                y, x0 = s["seen_flow"][t], s["seen_rgb"][t]
+                x1 = s["rgb"][t]
+            else:
+                i, ij, a = self.pair(s, rng)
+                y, x0, x1 = s["flow"][i], s["rgb"][i], s["rgb"][ij]
+            x0 = x0.transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
+            x1 = x1.transpose(2, 0, 1).astype(np.float32) / 127.5 - 1
+            obs.append(np.concatenate([y.astype(np.float32), x0, x1], 0))
             act.append(s["actions"][a])
         return torch.from_numpy(np.stack(obs)), torch.from_numpy(np.stack(act).astype(np.float32))
 
@@ -178,14 +202,19 @@ def main():
     ap.add_argument("--stop-after-minutes", type=float, default=None, help="checkpoint and exit after this long")
     ap.add_argument("--no-motion", action="store_true",
                     help="zero the motion channels of every input: the sys1-only baseline, trained as it is run")
+    ap.add_argument("--seen-prob", type=float, default=0.0,
+                    help="in shards that kept what System 1 saw (a DAgger recording of a policy with a System 2), "
+                         "the share of pairs whose motion is that forecast instead of the expert's exact motion")
     a = ap.parse_args()
+    if not 0.0 <= a.seen_prob <= 1.0:
+        raise SystemExit(f"--seen-prob must be in [0, 1], got {a.seen_prob}")
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     rng = np.random.default_rng(a.seed)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    pool, val_pool = FramePool(a.shards), FramePool(a.val_shards)
+    pool, val_pool = FramePool(a.shards, a.seen_prob), FramePool(a.val_shards)
     if val_pool.k_frames != pool.k_frames:
         raise SystemExit(f"--val-shards k_frames {val_pool.k_frames} != --shards {pool.k_frames}")
     print(f"train: {pool.describe()}\nval:   {val_pool.describe()}", flush=True)

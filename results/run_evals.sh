@@ -36,6 +36,7 @@ declare -A E=(
   [val/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 50..54"
   [val/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 50..54"
   [val/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 50..54"
+  [val/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 50..54"
   [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
   [val/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 50..54"
@@ -49,6 +50,7 @@ declare -A E=(
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
+  [grid/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 100..125"
   # grid/ltm-s_oracle_vit-prev is the same row of the ViT-T shipped until session 18; its file is in git
   # (`git show bdf1f0e:models/trained/system1_vit64.onnx`), its sha256 in the row's log header
   [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"

@@ -170,3 +170,45 @@ fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
     let line = serde_json::to_string(forecasts[0]).unwrap();
     assert!(line.contains("\"source\"") && line.contains("\"subgoal\""), "{line}");
 }
+
+#[test]
+fn the_motion_system_1_saw_is_the_forecast_of_its_step_with_j_counting_from_it() {
+    // with oracle motion the forecast is the expert's look-ahead from the forecast's state, which
+    // a shadow expert kept here gives independently
+    let a = LtmArgs { model: ModelArgs::new("oracle"), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
+    let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
+    let (task, seed) = (Task::DrawerOpen, 3);
+    let mut env = Env::new(task, seed).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let id = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let mut p = factory.policy(task, "corner_right", seed).unwrap();
+    assert!(p.seen_motion().is_none(), "nothing is seen before the first step");
+    let mut shadow = ltm_sim::Expert::new(task);
+    let (mut forecasts, mut moving, mut last_j) = (0, 0, None);
+    let px = |v: f32| (v - 0.5) * 2.0 * ltm_core::config::MOTION_RANGE * 64.0;
+    for step in 0..16 {
+        let f = r.render(env.data_mut(), id).unwrap();
+        let cam = ltm_sim::render::camera_of(env.data(), id, 64, 64).unwrap();
+        let want = ltm_sim::relabel::expert_motion(&env, &shadow, 5, &cam, &f).unwrap().encoded();
+        let act = p.act(&env, Some(&f)).unwrap();
+        shadow.act(&env).unwrap();
+        env.step(act);
+        let seen = p.seen_motion().unwrap();
+        assert_eq!(seen.flow.len(), want.len());
+        if seen.j == 0 {
+            let err = seen.flow.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(err < 1e-3, "step {step}: the seen forecast is {err} from the look-ahead of its state");
+            forecasts += 1;
+            moving += usize::from(want.iter().any(|v| px(*v).abs() > 0.5));
+        } else {
+            assert_eq!(
+                Some(seen.j),
+                last_j.map(|j: usize| j + 1),
+                "step {step}: j counts the steps since the forecast"
+            );
+        }
+        last_j = Some(seen.j);
+    }
+    assert!(forecasts >= 3, "{forecasts} forecasts in 16 steps with k = 5");
+    assert!(moving > 0, "no forecast moved: the comparison would hold for any zero field");
+}

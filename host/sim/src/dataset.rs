@@ -207,6 +207,39 @@ fn labelled_targets(rec: &Recording, labels: &Labels) -> Result<Vec<Motion>> {
         .collect()
 }
 
+/// What the acting policy's System 1 saw at every recorded frame (`seen_flow.npy`,
+/// `seen_rgb.npy`, `seen_j.npy`). The frame after the episode's last step was never acted on:
+/// it gets the last seen motion, as many steps older as it is later.
+fn write_seen(dir: &Path, rec: &Recording, l: &Labels, (w, h): (usize, usize)) -> Result<()> {
+    let t = rec.frames.len();
+    let (mut flow, mut rgb, mut js) = (Vec::with_capacity(t * 2 * h * w), Vec::with_capacity(t * h * w * 3), vec![]);
+    let mut last: Option<(&crate::relabel::Seen, usize, usize)> = None;
+    for (i, &step) in rec.frame_steps.iter().enumerate() {
+        let (seen, j) = match l.seen.iter().find(|s| s.step == step) {
+            Some(s) => (s, s.j),
+            None => match last {
+                Some((s, j, at)) if i + 1 == t => (s, j + step.saturating_sub(at)),
+                _ => bail!("no seen motion for the frame at step {step}"),
+            },
+        };
+        if seen.flow.len() != 2 * h * w || seen.rgb.len() != h * w * 3 {
+            bail!(
+                "seen motion at step {step} is {} values and {} bytes, not for {w}x{h}",
+                seen.flow.len(),
+                seen.rgb.len()
+            );
+        }
+        flow.extend_from_slice(&seen.flow);
+        rgb.extend_from_slice(&seen.rgb);
+        js.push(i32::try_from(j).context("j does not fit an i32")?);
+        last = Some((seen, j, step));
+    }
+    npy::write(dir.join("seen_flow.npy"), &[t, 2, h, w], &flow)?;
+    npy::write(dir.join("seen_rgb.npy"), &[t, h, w, 3], &rgb)?;
+    npy::write(dir.join("seen_j.npy"), &[t], &js)?;
+    Ok(())
+}
+
 /// [`write_episode`] for a recording of another policy relabelled by the expert
 /// ([`crate::relabel`]; `labels` with `acted` naming the policy), or of the expert itself (`None`).
 pub fn write_episode_labelled(
@@ -248,6 +281,9 @@ pub fn write_episode_labelled(
         }
         let ea: Vec<f32> = l.expert_actions[..n].iter().flatten().copied().collect();
         npy::write(dir.join("expert_actions.npy"), &[n, 4], &ea)?;
+    }
+    if let Some((_, l)) = labels.filter(|(_, l)| !l.seen.is_empty()) {
+        write_seen(dir, rec, l, (w, h))?;
     }
     let enc = |ms: &[Motion]| ms.iter().flat_map(|m| m.encoded()).collect::<Vec<f32>>();
     npy::write(dir.join("flow.npy"), &[t, 2, h, w], &enc(&next))?;

@@ -20,6 +20,15 @@ pub struct PolicyStats {
     pub faults: Vec<(usize, String)>,
 }
 
+/// The motion a policy's System 1 acts on at the current step ([`Policy::seen_motion`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeenMotion {
+    /// Control steps since the forecast was made (the loop's `j`; 0 at the step it was made).
+    pub j: usize,
+    /// The forecast `[2, H, W]` in the dataset's encoding (`flow.npy`'s, [`crate::gtflow::Motion::encoded`]).
+    pub flow: Vec<f32>,
+}
+
 /// Something that picks actions.
 pub trait Policy {
     /// Whether [`Policy::act`] wants the camera frame of every control step (then the runner
@@ -33,6 +42,11 @@ pub trait Policy {
     fn act(&mut self, env: &Env, frame: Option<&Frame>) -> Result<[f32; 4]>;
     /// Latencies and faults of the episode so far (`None`: the policy measures nothing).
     fn stats(&self) -> Option<PolicyStats> {
+        None
+    }
+    /// The motion System 1 acted on at the last [`Policy::act`] (`None`: the policy has no
+    /// System 2). A DAgger recording keeps it, so System 1 can train on what System 2 gives it.
+    fn seen_motion(&self) -> Option<SeenMotion> {
         None
     }
 }

@@ -29,7 +29,7 @@ pub mod tasks;
 
 pub use camera::Camera;
 pub use env::{Env, Status};
-pub use episode::{Policy, PolicyStats, Recording, View, play};
+pub use episode::{Policy, PolicyStats, Recording, SeenMotion, View, play};
 pub use expert::Expert;
 pub use render::{CAMERAS, Frame, Renderer};
 pub use tasks::{ALL_TASKS, Task};

@@ -56,6 +56,23 @@ pub struct Labels {
     pub targets: Vec<(usize, Motion)>,
     /// The expert's action at every control step (what it would have done instead).
     pub expert_actions: Vec<[f32; 4]>,
+    /// What the acting policy's System 1 saw at every `stride`-th step, if it reports it
+    /// ([`Policy::seen_motion`]): System 1 can then train on System 2's forecasts.
+    pub seen: Vec<Seen>,
+}
+
+/// The motion the acting policy's System 1 acted on at one recorded step, and the frame the
+/// forecast was made from (the loop's x_i; the recorded frame is x_(i+j)).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seen {
+    /// Control step.
+    pub step: usize,
+    /// Control steps since the forecast was made.
+    pub j: usize,
+    /// The forecast `[2, H, W]` in the dataset's encoding.
+    pub flow: Vec<f32>,
+    /// RGB `[H, W, 3]` of the frame the forecast was made from.
+    pub rgb: Vec<u8>,
 }
 
 /// Wraps the acting policy: at every step the shadow expert sees the state and its action is
@@ -67,6 +84,8 @@ pub struct Relabel<'p> {
     stride: usize,
     k: usize,
     cam: Option<Camera>,
+    /// RGB of the frame the acting policy's current forecast was made from.
+    anchor: Option<Vec<u8>>,
     /// What was collected so far.
     pub labels: Labels,
 }
@@ -92,6 +111,7 @@ impl<'p> Relabel<'p> {
             stride: stride.max(1),
             k,
             cam: None,
+            anchor: None,
             labels: Labels::default(),
         }
     }
@@ -122,7 +142,18 @@ impl Policy for Relabel<'_> {
         }
         let label = self.shadow.act(env)?;
         self.labels.expert_actions.push(label);
-        self.inner.act(env, if self.inner.needs_frames() { frame } else { None })
+        let action = self.inner.act(env, if self.inner.needs_frames() { frame } else { None })?;
+        if let Some(m) = self.inner.seen_motion() {
+            let frame = frame.context("keeping what System 1 saw needs the camera frame")?;
+            let anchor = match self.anchor.as_mut() {
+                Some(a) if m.j > 0 => a,
+                _ => self.anchor.insert(frame.rgb.clone()),
+            };
+            if step.is_multiple_of(self.stride) {
+                self.labels.seen.push(Seen { step, j: m.j, flow: m.flow, rgb: anchor.clone() });
+            }
+        }
+        Ok(action)
     }
 
     fn stats(&self) -> Option<PolicyStats> {

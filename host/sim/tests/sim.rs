@@ -425,3 +425,64 @@ fn a_relabelled_recording_keeps_the_experts_motion_and_every_episode() {
     assert_eq!(moving(&got.flow_prev.data), 0, "what happened: nothing moved");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Drifts sideways and reports a "forecast" made every 10 steps whose every value is its step / 1000.
+struct Sees(usize);
+impl ltm_sim::Policy for Sees {
+    fn act(&mut self, env: &Env, _: Option<&ltm_sim::Frame>) -> anyhow::Result<[f32; 4]> {
+        self.0 = env.steps();
+        Ok([0.3, 0.0, 0.0, -1.0])
+    }
+    fn seen_motion(&self) -> Option<ltm_sim::SeenMotion> {
+        let j = self.0 % 10;
+        Some(ltm_sim::SeenMotion { j, flow: vec![(self.0 - j) as f32 / 1000.0; 2 * 64 * 64] })
+    }
+}
+
+#[test]
+fn a_relabelled_recording_keeps_what_system_1_saw_beside_each_frame() {
+    let root = scratch("seen");
+    let cfg = button_top_seed2(&root, false);
+    let mut make =
+        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Sees(0))) };
+    let actor = dataset::Actor::Relabelled { name: "sees", make: &mut make };
+    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    let dir = root.join(&index.episodes[0].path);
+    let got = dataset::read_episode(&dir).unwrap();
+    let flow: ltm_sim::npy::Array<f32> = ltm_sim::npy::read(dir.join("seen_flow.npy")).unwrap();
+    let rgb: ltm_sim::npy::Array<u8> = ltm_sim::npy::read(dir.join("seen_rgb.npy")).unwrap();
+    let js: ltm_sim::npy::Array<i32> = ltm_sim::npy::read(dir.join("seen_j.npy")).unwrap();
+    let t = got.meta.num_frames;
+    assert_eq!(
+        (flow.shape.clone(), rgb.shape.clone(), js.shape.clone()),
+        (vec![t, 2, 64, 64], vec![t, 64, 64, 3], vec![t])
+    );
+    let steps = &got.meta.frame_steps;
+    let frame = |i: usize| &got.rgb.data[i * 64 * 64 * 3..(i + 1) * 64 * 64 * 3];
+    for i in 0..t - 1 {
+        let (step, j) = (steps[i], js.data[i] as usize);
+        assert_eq!(j, step % 10, "frame {i} (step {step})");
+        assert!(flow.data[i * 8192..(i + 1) * 8192].iter().all(|&v| v == (step - j) as f32 / 1000.0), "frame {i}");
+        // the forecast's frame: this one (j = 0) or the recorded one 5 steps back
+        let anchor = steps.iter().position(|&s| s == step - j).unwrap();
+        assert_eq!(&rgb.data[i * 12288..(i + 1) * 12288], frame(anchor), "frame {i} (step {step})");
+    }
+    // the final frame was never acted on: the last motion, as much older as the frame is later
+    assert_eq!(js.data[t - 1] as usize, js.data[t - 2] as usize + steps[t - 1] - steps[t - 2]);
+    assert!((0..t).any(|i| frame(i) != frame(0)), "the view changes (the anchor check can fail)");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn a_policy_without_system_2_leaves_no_seen_motion() {
+    let root = scratch("unseen");
+    let cfg = button_top_seed2(&root, false);
+    let mut make =
+        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Hold)) };
+    let actor = dataset::Actor::Relabelled { name: "hold", make: &mut make };
+    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    let dir = root.join(&index.episodes[0].path);
+    assert!(dir.join("flow.npy").is_file());
+    assert!(!dir.join("seen_flow.npy").exists() && !dir.join("seen_j.npy").exists());
+    let _ = std::fs::remove_dir_all(&root);
+}

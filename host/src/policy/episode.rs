@@ -7,7 +7,7 @@ use ltm_core::control::Observation;
 use ltm_sim::gtflow::{Pose, pixel_motion};
 use ltm_sim::relabel::expert_lookahead;
 use ltm_sim::render::{camera_id, camera_of};
-use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, Task};
+use ltm_sim::{Camera, Env, Frame, Policy, PolicyStats, SeenMotion, Task};
 
 use super::factory::{Ctl, Factory, System1Choice, System2Choice};
 use super::trace::{TraceEvent, TraceLifts, TracePlan};
@@ -36,6 +36,8 @@ pub struct LtmPolicy<'f> {
     /// One line per System-2 call and per early-replan request, when recording.
     pub trace: Vec<TraceEvent>,
     stats: PolicyStats,
+    /// Steps since the forecast System 1 acted on at the last step (`None` before the first).
+    last_j: Option<usize>,
 }
 
 impl Drop for LtmPolicy<'_> {
@@ -63,6 +65,7 @@ impl<'f> LtmPolicy<'f> {
             forecasts: vec![],
             trace: vec![],
             stats: PolicyStats::default(),
+            last_j: None,
         }
     }
 
@@ -144,6 +147,7 @@ impl Policy for LtmPolicy<'_> {
         }
         let step = env.steps();
         let d = ctl.step(&obs, gt_prev.as_deref());
+        self.last_j = Some(d.j);
         self.stats.system2_ms.extend(ctl.system2_mut().last_ms.take());
         self.stats.system1_ms.extend(ctl.system1_mut().last_ms.take());
         if d.forecast.is_some() {
@@ -200,6 +204,11 @@ impl Policy for LtmPolicy<'_> {
 
     fn stats(&self) -> Option<PolicyStats> {
         Some(self.stats.clone())
+    }
+
+    fn seen_motion(&self) -> Option<SeenMotion> {
+        let (j, ctl) = (self.last_j?, self.ctl.as_ref()?);
+        Some(SeenMotion { j, flow: ctl.forecast().iter().map(|v| v.to_f32()).collect() })
     }
 }
 
