@@ -227,6 +227,16 @@ def export_system2(a, out, rng, s):
     print("exported", files)
 
 
+def vit_motion_input(ta):
+    """What a train_vit.py run fed as the motion channels, from its arguments."""
+    if ta.get("no_motion"):
+        return "zero motion (--no-motion: the sys1-only baseline)"
+    if ta.get("seen_prob"):
+        return (f"exact y(i,i+k), or for {ta['seen_prob']:g} of the pairs of DAgger shards that kept it the forecast "
+                "System 1 acted on there (--seen-prob; x_i then the frame it was forecast from)")
+    return "exact y(i,i+k)"
+
+
 def export_vit_files(vit, a, out, rng, s):
     """ONNX, golden I/O and manifest entry of a ViT-T (and its `--quant` form): (name, onnx
     path, FLOPs per call)."""
@@ -305,15 +315,15 @@ def export_vit(a, out, rng, s, ck):
         f"- training (`models/train_vit.py`): {ck['iter']} iterations, batch {ta['batch']}, lr {ta['lr']} (cosine cool-down "
         f"over the last {ta['cooldown']:g} of {ta['iters']}), fp32, EMA {ta['ema']} (exported); Huber (delta "
         f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input "
-        f"[{'zero motion (--no-motion: the sys1-only baseline)' if ta.get('no_motion') else 'exact y(i,i+k)'}, x_i, "
-        "x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
+        f"[{vit_motion_input(ta)}, x_i, x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
         "the shadow expert's, with its motion from the visited x_i)",
         f"- data: System-1 shards `{ta['shards']}`, validation `{ta['val_shards']}` (models/shard_data.py --system1)",
         f"- validation ({ta['val']} held-out pairs, EMA weights): action MSE {last.get('val_mse', float('nan')):.4f}, "
         f"median translation angle {last.get('val_angle_median_deg', float('nan')):.1f} deg, grip accuracy "
         f"{last.get('val_grip_acc', float('nan')):.3f}",
         "- command: `models/.venv/bin/python models/train_vit.py "
-        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in ta.items() if v is not None and k not in skip) + "`",
+        + " ".join(f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}")
+                   for k, v in ta.items() if v is not None and v is not False and k not in skip) + "`",
         f"- training log: `{name}_training_log.json` (models/plot_vit_log.py draws it)",
     ] + [f"- {x}" for x in a.lineage]
     (out / f"{name}_training_log.json").write_text(json.dumps(ck["log"], indent=1))

@@ -37,6 +37,7 @@ declare -A E=(
   [val/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 50..54"
   [val/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 50..54"
   [val/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 50..54"
+  [val/sys1-only_nomotion]="--policy sys1-only --system1 vit-no-motion $ALL --seeds 50..54"
   [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
   [val/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 50..54"
@@ -56,6 +57,8 @@ declare -A E=(
   [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"
+  # the paper's System-1-only baseline: a ViT-T trained with zero motion (grid/sys1-only feeds zero motion to one trained with it)
+  [grid/sys1-only_nomotion]="--policy sys1-only --system1 vit-no-motion $ALL --seeds 100..125"
   [grid/ltm-h_student_prev-zero]="--policy ltm-h --model student --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student-quant]="--policy ltm-h --model student-quant $ALL --seeds 100..125"
   [grid/ltm-h_teacher4]="--policy ltm-h --model teacher --steps 4 $ALL --seeds 100..125"
