@@ -41,6 +41,7 @@ FULL = 0
 H1 = "hand-crafted (depth + segmentation lift, rigid fit)"
 S1 = "ViT-T (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
+S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
@@ -50,7 +51,11 @@ ROWS = [
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
+    ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
+    ("sys1-only_nomotion", "only learned System 1, trained without motion", "none (zero motion)", S1_NOMOTION,
+     "sys1-only"),
     ("ltm-h_student_prev-zero", "LTM-H, prev motion zero", "student, 2 calls, previous motion always zero", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=zero k=10"),
     ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
@@ -185,7 +190,8 @@ def summary(rows):
             "rows played, how many each solves that the other does not, and the exact two-sided sign test p on "
             "those; p ≥ 0.05 means the difference is within chance.", ""]
 
-    for name, label, goal in (("ltm-s_student", "LTM-S", 60), ("ltm-h_motion", "LTM-H (fast System 2)", 50),
+    for name, label, goal in (("ltm-s_motion", "LTM-S (fast System 2)", 60), ("ltm-s_student", "LTM-S (student)", 60),
+                              ("ltm-h_motion", "LTM-H (fast System 2)", 50),
                               ("ltm-h_student", "LTM-H (student)", 50)):
         r = rows[name]
         if r is None:
@@ -226,6 +232,9 @@ def summary(rows):
     def diff(ka, kb, n, p):
         return f"student-quant − student = {100 * (kb - ka) / n:+.1f} points"
 
+    compare("ltm-s_motion", "ltm-h_motion", "LTM-S not below LTM-H with the same System 2 (fast)", at_least)
+    compare("ltm-s_motion", "sys1-only_nomotion", "LTM-S (fast System 2) beats the System-1-only baseline "
+            "trained without motion", beats)
     compare("ltm-s_student", "sys1-only", "LTM-S beats `sys1-only`", beats)
     compare("ltm-h_student", "sys1-only", "LTM-H beats `sys1-only`", beats)
     def gain(what):
