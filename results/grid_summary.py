@@ -246,6 +246,8 @@ def summary(rows):
             gain("motion − student"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
             "(LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_motion", "ltm-s_oracle", "the ViT-T on the fast System 2's forecasts against on oracle motion",
+            gain("forecast − oracle"))
     compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
     compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
     compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)
