@@ -401,14 +401,24 @@ fn relabelling_the_experts_own_episode_gives_back_its_motion_and_actions() {
     assert!(next.iter().any(|m| m.dx.iter().any(|d| d.abs() > 0.5)), "the episode moves");
 }
 
+/// Records button-top seed 2 with the policy `policy()` acting, relabelled by the expert, into a
+/// scratch root named after `tag`; `name` is the acting policy's name in meta.json.
+fn record_relabelled(
+    tag: &str,
+    name: &str,
+    policy: impl Fn() -> Box<dyn ltm_sim::Policy>,
+) -> (PathBuf, dataset::DatasetIndex) {
+    let root = scratch(tag);
+    let cfg = button_top_seed2(&root, false);
+    let mut make = |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(policy()) };
+    let actor = dataset::Actor::Relabelled { name, make: &mut make };
+    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    (root, index)
+}
+
 #[test]
 fn a_relabelled_recording_keeps_the_experts_motion_and_every_episode() {
-    let root = scratch("relabel");
-    let cfg = button_top_seed2(&root, false);
-    let mut make =
-        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Hold)) };
-    let actor = dataset::Actor::Relabelled { name: "hold", make: &mut make };
-    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    let (root, index) = record_relabelled("relabel", "hold", || Box::new(Hold));
     assert_eq!(index.episodes.len(), 1, "a policy's unsolved episode is written: its labels are the expert's");
     let got = dataset::read_episode(&root.join(&index.episodes[0].path)).unwrap();
     assert_eq!(got.meta.relabelled_from.as_deref(), Some("hold"));
@@ -441,12 +451,7 @@ impl ltm_sim::Policy for Sees {
 
 #[test]
 fn a_relabelled_recording_keeps_what_system_1_saw_beside_each_frame() {
-    let root = scratch("seen");
-    let cfg = button_top_seed2(&root, false);
-    let mut make =
-        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Sees(0))) };
-    let actor = dataset::Actor::Relabelled { name: "sees", make: &mut make };
-    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    let (root, index) = record_relabelled("seen", "sees", || Box::new(Sees(0)));
     let dir = root.join(&index.episodes[0].path);
     let got = dataset::read_episode(&dir).unwrap();
     let flow: ltm_sim::npy::Array<f32> = ltm_sim::npy::read(dir.join("seen_flow.npy")).unwrap();
@@ -475,12 +480,7 @@ fn a_relabelled_recording_keeps_what_system_1_saw_beside_each_frame() {
 
 #[test]
 fn a_policy_without_system_2_leaves_no_seen_motion() {
-    let root = scratch("unseen");
-    let cfg = button_top_seed2(&root, false);
-    let mut make =
-        |_: Task, _: &'static str, _: u64| -> anyhow::Result<Box<dyn ltm_sim::Policy>> { Ok(Box::new(Hold)) };
-    let actor = dataset::Actor::Relabelled { name: "hold", make: &mut make };
-    let index = dataset::record_with(&cfg, actor, |_| {}).unwrap();
+    let (root, index) = record_relabelled("unseen", "hold", || Box::new(Hold));
     let dir = root.join(&index.episodes[0].path);
     assert!(dir.join("flow.npy").is_file());
     assert!(!dir.join("seen_flow.npy").exists() && !dir.join("seen_j.npy").exists());
