@@ -70,7 +70,7 @@ class Client:
 
     def reset(self, prompt, **episode):
         """Starts an episode: `prompt`, and for LTM-H `camera_K`, `world_from_camera`,
-        `gripper_ids`, `static_ids` (optional `finger_ids`, `seed`)."""
+        `gripper_ids`, `static_ids` (optional `finger_ids`, `graspable_ids`, `seed`)."""
         return self.infer({"reset": True, "prompt": prompt, **episode})
 
     def close(self):

@@ -24,6 +24,18 @@
 //!    point; otherwise it opens (without `finger_ids`) or keeps its command (fingers hidden).
 //!    Right after a close, the hand waits `grip_settle_steps` steps so the fingers shut before
 //!    it moves.
+//!    **Grasp** (`graspable_ids`, the objects the hand may pick up): when the forecast lifts
+//!    one of them (its centroid rises more than `object_moving_m`) with the end effector within
+//!    `grasp_radius_m` of it, and the hand holds nothing (open, or closed with its measured
+//!    finger gap below `empty_gap_m`), a grasp begins and overrides the forecast's grip and
+//!    subgoal until it closes or `grasp_max_plans` plans pass: a closed hand opens (waiting
+//!    `grasp_settle_steps`); the hand goes to `grasp_approach_m` above the grasp point (below
+//!    the centroid of the object's lifted points, `grasp_depth_m` under the highest one), and
+//!    once over it (within `grasp_reach_m` horizontally) down to it, keeping that point (the
+//!    hand then hides the object); within `grasp_reach_m` of it, the gripper closes and waits
+//!    `grasp_settle_steps`. A forecast that closes the fingers where nothing is lifted (the
+//!    first forecast of a pick) is undone where the grasp is, and no forecast needs to show the
+//!    fingers closing at the right moment.
 //! 4. **Hidden gripper** (fewer than `min_points` gripper pixels, or no consensus): the hand
 //!    follows the moving object, `subgoal = ee + displacement of the object point nearest the
 //!    hand` (a hand that cannot be seen while an object moves is most likely holding or
@@ -101,6 +113,25 @@ pub struct LtmHConfig {
     pub finger_ids: Option<[i32; 2]>,
     /// The fingers close (open) when the forecast gap shrinks (grows) by more than this (m).
     pub grip_change_m: f32,
+    /// Objects the hand may pick up (in simulation: the bodies on a free joint), for the grasp
+    /// rule (module docs, step 3; [`Grasp`]). Empty: the rule is off.
+    pub graspable_ids: HVec<i32, MAX_OBJECTS>,
+    /// The world's up direction (unit; MuJoCo's +z), for "below the object's top".
+    pub up: Vec3,
+    /// The grasp point is this far below the highest lifted point of the object (m).
+    pub grasp_depth_m: f32,
+    /// The gripper closes on a graspable object when the end effector is this close to its
+    /// grasp point (m).
+    pub grasp_reach_m: f32,
+    /// A hand not yet over the grasp point goes first to this height above it (m).
+    pub grasp_approach_m: f32,
+    /// A grasp not closed after this many plans is given up (≥ 1).
+    pub grasp_max_plans: usize,
+    /// Steps to hold still after closing on a graspable object, or opening to grasp one.
+    pub grasp_settle_steps: usize,
+    /// A closed hand whose measured finger gap is below this holds nothing (m; the simulated
+    /// gripper's fingers shut are ~2 cm apart, around a 4 cm block ~5 cm).
+    pub empty_gap_m: f32,
 }
 
 impl LtmHConfig {
@@ -124,6 +155,14 @@ impl LtmHConfig {
             grip_settle_steps: 3,
             finger_ids: None,
             grip_change_m: 0.02,
+            graspable_ids: HVec::new(),
+            up: Vec3::Z,
+            grasp_depth_m: 0.03,
+            grasp_reach_m: 0.015,
+            grasp_approach_m: 0.06,
+            grasp_max_plans: 8,
+            grasp_settle_steps: 10,
+            empty_gap_m: 0.035,
         }
     }
 
@@ -146,6 +185,24 @@ impl LtmHConfig {
         let non_negative = [self.stall_m, self.grasp_radius_m, self.object_moving_m];
         if self.finger_ids.is_some_and(|f| f[0] == f[1] || f.iter().any(|id| !self.gripper_ids.contains(id))) {
             return Err(Error::Config("ltm_h: finger_ids must be two distinct gripper_ids"));
+        }
+        if self.graspable_ids.iter().any(|&id| !self.is_object(id)) {
+            return Err(Error::Config(
+                "ltm_h: graspable_ids must be objects (non-negative, not gripper or static ids)",
+            ));
+        }
+        if !(self.up.is_finite() && (self.up.length() - 1.0).abs() < 1e-3) {
+            return Err(Error::Config("ltm_h: up must be a unit vector"));
+        }
+        let grasp_ok = self.grasp_depth_m.is_finite()
+            && self.grasp_reach_m.is_finite()
+            && self.grasp_reach_m > 0.0
+            && [self.grasp_approach_m, self.empty_gap_m].iter().all(|v| v.is_finite() && *v >= 0.0)
+            && self.grasp_max_plans > 0;
+        if !grasp_ok {
+            return Err(Error::Config(
+                "ltm_h: grasp_depth_m must be finite, grasp_reach_m > 0, grasp_approach_m and empty_gap_m ≥ 0, grasp_max_plans ≥ 1",
+            ));
         }
         let positive = [self.action_scale, self.converge_m, self.gain, self.grip_change_m];
         if !positive.iter().all(|v| v.is_finite() && *v > 0.0)
@@ -172,6 +229,23 @@ pub enum SubgoalSource {
     Object,
     /// Neither: the hand holds where it is.
     Hold,
+    /// The grasp point of a graspable object the forecast moves ([`LtmHConfig::graspable_ids`]).
+    Grasp,
+}
+
+/// A graspable object the forecast moves near the open hand, and where to grasp it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grasp {
+    /// Its segment id.
+    pub id: i32,
+    /// Below the centroid of its lifted points, `grasp_depth_m` under the highest one (world, m).
+    pub point: Vec3,
+    /// Largest displacement of its lifted points over the forecast (m).
+    pub moved_m: f32,
+    /// How far the forecast raises its centroid (m, along `up`).
+    pub lift_m: f32,
+    /// Distance from the end effector to its nearest lifted point (m).
+    pub ee_distance_m: f32,
 }
 
 /// The predicted motion of the object that moves most.
@@ -207,6 +281,8 @@ pub struct Plan {
     /// The gap between the fingers now and at the end of the forecast (m), when both were
     /// seen and fitted.
     pub finger_gap: Option<FingerGap>,
+    /// The graspable object the hand reaches for or closes on, when the grasp rule applies.
+    pub grasp: Option<Grasp>,
 }
 
 /// The gap between the two fingers' lifted points (distance of their centroids).
@@ -284,13 +360,32 @@ pub struct LtmH {
     plan: Option<Plan>,
     history: History,
     grip: f32,
+    grasping: Option<Grasping>,
+}
+
+/// A grasp under way (the grasp rule).
+#[derive(Debug, Clone, Copy)]
+struct Grasping {
+    grasp: Grasp,
+    /// Plans since it began.
+    plans: usize,
+    /// The hand was over the grasp point and goes down to it.
+    descending: bool,
 }
 
 impl LtmH {
     /// A mapper for a validated `cfg`. The gripper starts open.
     pub fn new(cfg: LtmHConfig) -> Result<Self, Error> {
         cfg.validate()?;
-        Ok(LtmH { cfg, points: HVec::new(), targets: HVec::new(), plan: None, history: Deque::new(), grip: -1.0 })
+        Ok(LtmH {
+            cfg,
+            points: HVec::new(),
+            targets: HVec::new(),
+            plan: None,
+            history: Deque::new(),
+            grip: -1.0,
+            grasping: None,
+        })
     }
 
     /// The configuration.
@@ -308,6 +403,7 @@ impl LtmH {
         self.plan = None;
         self.history.clear();
         self.grip = -1.0;
+        self.grasping = None;
     }
 
     /// Lifts the grid pixels whose segment satisfies `part` into `points`/`targets`.
@@ -399,20 +495,22 @@ impl LtmH {
         Some(FingerGap { now, then: now + sa + sb })
     }
 
+    /// The object that moves most, and the graspable object that moves most (with its grasp
+    /// point).
     fn most_moving_object(
         &mut self,
         flow: &[f16],
         depth: &[f32],
         seg: &[i32],
         ee: Vec3,
-    ) -> Result<Option<ObjectMotion>, Error> {
+    ) -> Result<(Option<ObjectMotion>, Option<Grasp>), Error> {
         let mut ids: HVec<i32, MAX_OBJECTS> = HVec::new();
         for &id in seg {
             if self.cfg.is_object(id) && !ids.contains(&id) && ids.push(id).is_err() {
                 break;
             }
         }
-        let mut best: Option<ObjectMotion> = None;
+        let (mut best, mut graspable): (Option<ObjectMotion>, Option<Grasp>) = (None, None);
         for &id in &ids {
             self.collect(flow, depth, seg, |s| s == id);
             let Some(fit) = self.fit_collected(Motion::Rigid)? else { continue };
@@ -428,8 +526,17 @@ impl LtmH {
             if best.is_none_or(|b| cand.moved_m > b.moved_m) {
                 best = Some(cand);
             }
+            if self.cfg.graspable_ids.contains(&id) && graspable.is_none_or(|g| moved_m > g.moved_m) {
+                let up = self.cfg.up;
+                let n = self.points.len().max(1) as f32;
+                let centroid = self.points.iter().fold(Vec3::ZERO, |a, &x| a + x) / n;
+                let top = self.points.iter().map(|&x| x.dot(up)).fold(f32::NEG_INFINITY, f32::max);
+                let point = centroid + up * (top - self.cfg.grasp_depth_m - centroid.dot(up));
+                let lift_m = fit.displacement(centroid).dot(up);
+                graspable = Some(Grasp { id, point, moved_m, lift_m, ee_distance_m: nearest.1 });
+            }
         }
-        Ok(best)
+        Ok((best, graspable))
     }
 }
 
@@ -460,14 +567,14 @@ impl ActionMapper for LtmH {
             self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s));
         }
         let gripper = self.fit_collected(Motion::Translation)?;
-        let object = self.most_moving_object(forecast, depth, seg, ee)?;
+        let (object, graspable) = self.most_moving_object(forecast, depth, seg, ee)?;
 
         let finger_gap = gripper.and_then(|g| self.finger_gap(forecast, depth, seg, g.translation));
 
         let moving = object.filter(|o| o.moved_m > self.cfg.object_moving_m);
         let grasp = moving.is_some_and(|o| o.ee_distance_m <= self.cfg.grasp_radius_m);
         let change = self.cfg.grip_change_m;
-        let grip = match (self.cfg.finger_ids.is_some(), finger_gap) {
+        let mut grip = match (self.cfg.finger_ids.is_some(), finger_gap) {
             // the forecast shows the fingers closing or opening, or keeping still
             (true, Some(g)) if g.then < g.now - change => 1.0,
             (true, Some(g)) if g.then > g.now + change => -1.0,
@@ -479,15 +586,50 @@ impl ActionMapper for LtmH {
             (true, None) => self.grip,
             (false, _) => -1.0,
         };
-        let (subgoal, source) = match (gripper, moving) {
+        let (mut subgoal, mut source) = match (gripper, moving) {
             (Some(g), _) => (ee + g.translation, SubgoalSource::Gripper),
             (None, Some(o)) => (ee + o.fit.displacement(o.nearest), SubgoalSource::Object),
             (None, None) => (ee, SubgoalSource::Hold),
         };
-        let settle_steps = if grip > 0.0 && self.grip < 0.0 { self.cfg.grip_settle_steps } else { 0 };
+        let mut settle_steps = if grip > 0.0 && self.grip < 0.0 { self.cfg.grip_settle_steps } else { 0 };
+        // a graspable object the forecast lifts near a hand that holds nothing: grasp it
+        let empty = self.grip < 0.0 || finger_gap.is_some_and(|f| f.now < self.cfg.empty_gap_m);
+        let lifted = graspable
+            .filter(|g| empty && g.lift_m > self.cfg.object_moving_m && g.ee_distance_m <= self.cfg.grasp_radius_m);
+        let mut grasping = match (self.grasping.take(), lifted) {
+            // the newest view of the object, until the hand is over it and descends (then the
+            // hand hides it from the camera)
+            (Some(t), Some(g)) if g.id == t.grasp.id && !t.descending => Some(Grasping { grasp: g, ..t }),
+            (t @ Some(_), _) => t,
+            (None, g) => g.map(|grasp| Grasping { grasp, plans: 0, descending: false }),
+        }
+        .filter(|t| t.plans < self.cfg.grasp_max_plans);
+        let mut grasp = None;
+        if let Some(t) = grasping.as_mut() {
+            let (g, up, settle) = (t.grasp, self.cfg.up, self.cfg.grasp_settle_steps);
+            let off = ee - g.point;
+            t.descending |= (off - up * off.dot(up)).length() <= self.cfg.grasp_reach_m;
+            t.plans += 1;
+            // not over the grasp point yet: get there from above, clear of the object
+            let above = g.point + up * self.cfg.grasp_approach_m;
+            (subgoal, source, grasp) = (if t.descending { g.point } else { above }, SubgoalSource::Grasp, Some(g));
+            (grip, settle_steps) = if self.grip > 0.0 {
+                // closed on nothing: open first, and wait for the fingers
+                (-1.0, settle)
+            } else if t.descending && ee.distance(g.point) <= self.cfg.grasp_reach_m {
+                // at the grasp point: close, and wait for the fingers
+                (1.0, settle)
+            } else {
+                (-1.0, 0)
+            };
+            if grip > 0.0 {
+                grasping = None;
+            }
+        }
+        self.grasping = grasping;
         self.grip = grip;
         self.history.clear();
-        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps, finger_gap });
+        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps, finger_gap, grasp });
         Ok(())
     }
 
@@ -873,6 +1015,84 @@ mod tests {
     }
 
     #[test]
+    fn a_graspable_object_the_forecast_lifts_is_grasped_at_its_grasp_point() {
+        let cam = top_camera();
+        // fingers shut: one-pixel fingers 2 px apart at 0.82 m, ~2.6 cm (below empty_gap_m)
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 36), (27, 31), 0.8);
+        s.rect(FINGER, (30, 31), (31, 34), 0.82);
+        s.rect(FINGER_R, (32, 33), (31, 34), 0.82);
+        // a block beside the fingers, its top 5 cm above the table (depth 0.95 from z = 1)
+        s.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        let block = s.centroid(&cam, BLOCK);
+        let grasp_point = Vec3::new(block.x, block.y, 0.05 - 0.03);
+        let mut c = finger_config(cam);
+        c.graspable_ids.push(BLOCK).unwrap();
+        let mut m = LtmH::new(c).unwrap();
+        let plan = |m: &mut LtmH, f: &[f16], ee: Vec3| {
+            m.plan(f, &s.obs(ee)).unwrap();
+            *m.last_plan().unwrap()
+        };
+        let all = [HAND, FINGER, FINGER_R, BLOCK];
+        let lift = s.flow(&cam, &all, Vec3::new(0.0, 0.0, 0.05));
+        let slide = s.flow(&cam, &all, Vec3::new(0.05, 0.0, 0.0));
+        let above = block + Vec3::new(0.0, 0.0, 0.03);
+        // open, the block slides with the hand (a push): no grasp
+        let p = plan(&mut m, &slide, above);
+        assert_eq!((p.grip, p.source, p.grasp), (-1.0, SubgoalSource::Gripper, None));
+        // open, the block is lifted with the hand 3 cm above it: reach its grasp point, open
+        let p = plan(&mut m, &lift, above);
+        assert_eq!((p.grip, p.source, p.settle_steps), (-1.0, SubgoalSource::Grasp, 0));
+        assert!((p.subgoal - grasp_point).length() < 1e-3, "subgoal {} vs {grasp_point}", p.subgoal);
+        let g = p.grasp.unwrap();
+        assert!(g.id == BLOCK && (g.lift_m - 0.05).abs() < 2e-3 && (g.ee_distance_m - 0.03).abs() < 2e-3, "{g:?}");
+        // under way, the grasp goes on whatever the forecast (the hand hides the block), for
+        // at most grasp_max_plans plans
+        let p = plan(&mut m, &slide, above);
+        assert_eq!((p.grip, p.source), (-1.0, SubgoalSource::Grasp));
+        assert!((p.subgoal - grasp_point).length() < 1e-3, "subgoal {} vs {grasp_point}", p.subgoal);
+        for _ in 2..8 {
+            assert_eq!(plan(&mut m, &slide, above).source, SubgoalSource::Grasp);
+        }
+        assert_eq!(plan(&mut m, &slide, above).source, SubgoalSource::Gripper, "given up");
+        // from beside the block: over the grasp point first, clear of the block
+        let beside = above + Vec3::new(0.03, 0.0, 0.0);
+        let p = plan(&mut m, &lift, beside);
+        let over = grasp_point + Vec3::new(0.0, 0.0, 0.06);
+        assert_eq!(p.source, SubgoalSource::Grasp);
+        assert!((p.subgoal - over).length() < 1e-3, "subgoal {} vs {over}", p.subgoal);
+        // the same forecast from farther than grasp_radius_m starts no grasp
+        m.reset();
+        assert_eq!(plan(&mut m, &lift, block + Vec3::new(0.0, 0.0, 0.06)).source, SubgoalSource::Gripper);
+        // at the grasp point: close, and wait for the fingers
+        let p = plan(&mut m, &lift, grasp_point);
+        assert_eq!((p.grip, p.settle_steps, p.source), (1.0, 10, SubgoalSource::Grasp));
+        assert_eq!(act_at(&mut m, &lift, &s, grasp_point, 9), Act { action: [0.0, 0.0, 0.0, 1.0], replan: None });
+        // closed with the fingers shut on nothing (the scene's gap): open again before reaching
+        let p = plan(&mut m, &lift, above);
+        assert!(p.finger_gap.is_some_and(|f| f.now < 0.035), "{:?}", p.finger_gap);
+        assert_eq!((p.grip, p.settle_steps, p.source), (-1.0, 10, SubgoalSource::Grasp));
+
+        // closed around the block (fingers 6 px, ~7.7 cm apart): the forecast leads, the grip holds
+        let mut held = Scene::new(1.0);
+        held.rect(HAND, (27, 36), (27, 31), 0.8);
+        held.rect(FINGER, (28, 29), (31, 34), 0.82);
+        held.rect(FINGER_R, (34, 35), (31, 34), 0.82);
+        held.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        let mut c = finger_config(cam);
+        c.graspable_ids.push(BLOCK).unwrap();
+        let mut m = LtmH::new(c).unwrap();
+        let closing =
+            held.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)]);
+        m.plan(&closing, &held.obs(above)).unwrap();
+        assert_eq!(m.last_plan().unwrap().grip, 1.0, "the forecast closes the fingers");
+        m.plan(&held.flow(&cam, &all, Vec3::new(0.0, 0.0, 0.05)), &held.obs(above)).unwrap();
+        let p = *m.last_plan().unwrap();
+        assert_eq!((p.grip, p.settle_steps, p.source, p.grasp), (1.0, 0, SubgoalSource::Gripper, None));
+        assert!((p.subgoal - (above + Vec3::new(0.0, 0.0, 0.05))).length() < 3e-3, "{}", p.subgoal);
+    }
+
+    #[test]
     fn bad_configs_are_refused() {
         let ok = config(top_camera());
         assert!(ok.validate().is_ok());
@@ -893,6 +1113,12 @@ mod tests {
             LtmHConfig { grip_change_m: 0.0, ..ok.clone() },
             LtmHConfig { finger_ids: Some([HAND, HAND]), ..ok.clone() },
             LtmHConfig { finger_ids: Some([HAND, BLOCK]), ..ok.clone() },
+            LtmHConfig { graspable_ids: HVec::from_slice(&[HAND]).unwrap(), ..ok.clone() },
+            LtmHConfig { graspable_ids: HVec::from_slice(&[TABLE]).unwrap(), ..ok.clone() },
+            LtmHConfig { up: Vec3::new(0.0, 0.0, 2.0), ..ok.clone() },
+            LtmHConfig { grasp_reach_m: 0.0, ..ok.clone() },
+            LtmHConfig { grasp_depth_m: f32::INFINITY, ..ok.clone() },
+            LtmHConfig { empty_gap_m: -0.01, ..ok.clone() },
         ] {
             assert!(matches!(bad.validate(), Err(Error::Config(_))), "{bad:?}");
         }

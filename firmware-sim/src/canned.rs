@@ -9,13 +9,13 @@
 //! --record-canned FILE`; a firmware image embeds it in flash):
 //!
 //! ```text
-//! "LTMC" u32 version=1
+//! "LTMC" u32 version=2
 //! firmware: period_us u32, k u32, camera_every u64, stale u64, link timeout/max_age/stop_age u64 ×3,
 //!           slow_factor f32, sat_ticks u32, sat_min_m f32, prev_motion u8 (0 estimated, 1 zero),
 //!           workspace f32 ×6, action_scale f32, seed u64, cpu_factor f32
 //! ltm_h:    fx fy cx cy f32, width height u32, world_from_cv f32 ×9 (columns), position f32 ×3,
 //!           n_gripper u32 + i32 ×n, n_static u32 + i32 ×n, fingers i32 ×2 (−1 −1: none),
-//!           action_scale f32, horizon u32
+//!           n_graspable u32 + i32 ×n, action_scale f32, horizon u32
 //! ticks u32, then per tick: ee f32 ×3, frame u8 (1: a frame was published, then stamp u64,
 //!           rgb u8 ×FRAME, depth f32 ×PIXELS, seg i32 ×PIXELS), events u32, then per event
 //!           kind u8 (1 take request, 2 answer: seq u32, crc u32, payload f16 ×FLOW),
@@ -27,7 +27,7 @@ use heapless::Vec as HVec;
 use ltm_core::camera::{Mat3, Pinhole, Vec3};
 use ltm_core::control::{PrevMotion, Safety};
 use ltm_core::error::Error;
-use ltm_core::ltm_h::{LtmH, LtmHConfig, MAX_GRIPPER_IDS, MAX_STATIC_IDS};
+use ltm_core::ltm_h::{LtmH, LtmHConfig, MAX_GRIPPER_IDS, MAX_OBJECTS, MAX_STATIC_IDS};
 
 use crate::bus::FrameBus;
 use crate::clock::Timer;
@@ -38,7 +38,7 @@ use crate::memory::{FLOW, FRAME};
 /// The format's magic and version.
 pub const MAGIC: &[u8; 4] = b"LTMC";
 /// Format version.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Why a recording could not be read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,6 +183,12 @@ impl<'a> Canned<'a> {
             s.push(r.i32()?).map_err(|_| CannedError::Core(Error::Config("canned: too many static ids")))?;
         }
         let fingers = [r.i32()?, r.i32()?];
+        let n = r.u32()? as usize;
+        let mut graspable: HVec<i32, MAX_OBJECTS> = HVec::new();
+        for _ in 0..n {
+            graspable.push(r.i32()?).map_err(|_| CannedError::Core(Error::Config("canned: too many graspable ids")))?;
+        }
+        ltm_h.graspable_ids = graspable;
         ltm_h.gripper_ids = g;
         ltm_h.static_ids = s;
         ltm_h.finger_ids = (fingers[0] >= 0).then_some(fingers);

@@ -72,6 +72,10 @@ impl Recorder {
         let [a, b] = h.finger_ids.unwrap_or([-1, -1]);
         r.i32(a);
         r.i32(b);
+        r.u32(h.graspable_ids.len() as u32);
+        for &id in &h.graspable_ids {
+            r.i32(id);
+        }
         r.f32(h.action_scale);
         r.u32(h.horizon as u32);
         r.ticks_at = r.buf.len();

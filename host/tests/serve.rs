@@ -95,6 +95,8 @@ fn actions(
 fn an_episode_through_the_server_is_the_in_process_episode() {
     for (policy, task, seed, n) in [
         (PolicyName::LtmH, Task::DrawerClose, 1, 60),
+        // the blocks are graspable: the first forecast's close is not obeyed in either
+        (PolicyName::LtmH, Task::PickRed, 2, 30),
         (PolicyName::LtmS, Task::PickRed, 2, 25),
         (PolicyName::LtmPlanar, Task::Push, 3, 40),
     ] {

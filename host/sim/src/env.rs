@@ -308,6 +308,20 @@ impl Env {
     pub fn body_id(&self, name: &str) -> Result<usize> {
         lookup(&self.names.bodies, "body", name)
     }
+    /// Ids of the bodies on a free joint (what can be picked up), ascending.
+    pub fn free_bodies(&self) -> Vec<usize> {
+        let m = self.data.model();
+        let mut ids: Vec<usize> = m
+            .jnt_type()
+            .iter()
+            .zip(m.jnt_bodyid())
+            .filter(|(t, _)| **t == MjtJoint::mjJNT_FREE)
+            .filter_map(|(_, &b)| usize::try_from(b).ok())
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
     /// World position of body `name`.
     pub fn body_pos(&self, name: &str) -> Result<[f64; 3]> {
         Ok(self.data.xpos()[lookup(&self.names.bodies, "body", name)?])

@@ -28,12 +28,20 @@ pub struct SceneIds {
     pub statics: Vec<i32>,
     /// [`FINGER_BODIES`], left then right.
     pub fingers: [i32; 2],
+    /// The bodies on a free joint (blocks, puck): what the hand may pick up.
+    pub graspable: Vec<i32>,
 }
 
 /// The body ids of this episode's scene.
 pub fn scene_ids(env: &Env) -> Result<SceneIds> {
     let [l, r] = body_ids(env, &FINGER_BODIES)?[..] else { anyhow::bail!("two finger bodies expected") };
-    Ok(SceneIds { gripper: body_ids(env, &GRIPPER_BODIES)?, statics: body_ids(env, &STATIC_BODIES)?, fingers: [l, r] })
+    let graspable = env.free_bodies().into_iter().map(i32::try_from).collect::<Result<_, _>>().context("body id")?;
+    Ok(SceneIds {
+        gripper: body_ids(env, &GRIPPER_BODIES)?,
+        statics: body_ids(env, &STATIC_BODIES)?,
+        fingers: [l, r],
+        graspable,
+    })
 }
 
 /// The core camera model of a simulator camera.
@@ -75,6 +83,9 @@ pub fn for_env(env: &Env, cam: &Camera) -> Result<LtmH> {
         cfg.static_ids.push(id).map_err(|_| anyhow::anyhow!("too many static bodies"))?;
     }
     cfg.finger_ids = Some(ids.fingers);
+    for id in ids.graspable {
+        cfg.graspable_ids.push(id).map_err(|_| anyhow::anyhow!("too many graspable bodies"))?;
+    }
     cfg.action_scale = crate::arm::ACTION_SCALE as f32;
     Ok(LtmH::new(cfg)?)
 }

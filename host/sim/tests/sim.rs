@@ -196,6 +196,29 @@ fn dataset_roundtrip_and_resume() {
 }
 
 #[test]
+fn the_free_bodies_are_graspable_and_nothing_else_is() {
+    // (graspable ids, the ids of `bodies`), sorted
+    let ids = |task: Task, bodies: &[&str]| {
+        let env = Env::new(task, 0).unwrap();
+        let mut want: Vec<i32> = bodies.iter().map(|n| env.body_id(n).unwrap() as i32).collect();
+        want.sort_unstable();
+        (ltm_sim::ltm_h::scene_ids(&env).unwrap().graspable, want)
+    };
+    for (task, bodies) in [
+        (Task::PickRed, &["red_block", "blue_block"][..]),
+        (Task::PickPlaceBowl, &["block"]),
+        (Task::Push, &["puck"]),
+        (Task::ButtonTop, &[]),
+        (Task::DoorOpen, &[]),
+        (Task::DrawerClose, &[]),
+        (Task::FaucetTurn, &[]),
+    ] {
+        let (got, want) = ids(task, bodies);
+        assert_eq!(got, want, "{task:?}");
+    }
+}
+
+#[test]
 fn unknown_names_list_the_valid_ones() {
     let e = Task::from_name("stack-blocks").unwrap_err().to_string();
     for t in ALL_TASKS {

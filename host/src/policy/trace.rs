@@ -29,7 +29,7 @@ pub struct TraceEvent {
 /// [`ltm_core::ltm_planar::PlanarPlan`]) worth reading in a log.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TracePlan {
-    /// Gripper, Object or Hold (LTM-H); Planar.
+    /// Gripper, Object, Hold or Grasp (LTM-H); Planar.
     pub source: String,
     /// End-effector subgoal (world, m).
     pub subgoal: [f32; 3],
@@ -41,6 +41,10 @@ pub struct TracePlan {
     pub finger_gap: Option<[f32; 2]>,
     /// The most-moving object: id, how far it moves (m), distance to the hand (m).
     pub object: Option<(i32, f32, f32)>,
+    /// The graspable object reached for: id, how far the forecast moves it (m), distance to
+    /// the hand (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grasp: Option<(i32, f32, f32)>,
     /// LTM-planar: the end effector's pixel, the gripper's and the ring's forecast motion (px)
     /// and the gripper's radius (px).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -101,6 +105,7 @@ impl TracePlan {
             gripper_inliers: p.gripper.map(|g| g.inliers),
             finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
             object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
+            grasp: p.grasp.map(|g| (g.id, g.moved_m, g.ee_distance_m)),
             planar: None,
         }
     }
@@ -113,6 +118,7 @@ impl TracePlan {
             gripper_inliers: None,
             finger_gap: None,
             object: None,
+            grasp: None,
             planar: Some(TracePlanar {
                 ee_px: p.ee_px.map(|v| v.to_array()),
                 motion_px: p.motion_px.to_array(),

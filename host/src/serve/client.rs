@@ -126,7 +126,7 @@ impl Policy for RemotePolicy {
         let ee = env.ee().map(|v| v as f32);
         let hand = self.policy == "ltm-h";
         let calibrated = (hand || self.policy == "ltm-planar") && self.send_camera;
-        let per_episode = 2 + if calibrated { 2 } else { 0 } + if hand { 3 } else { 0 };
+        let per_episode = 2 + if calibrated { 2 } else { 0 } + if hand { 4 } else { 0 };
         let n = 2 + usize::from(hand) * 2 + if first { per_episode } else { 0 };
         e.map(n);
         e.str("image");
@@ -158,6 +158,8 @@ impl Policy for RemotePolicy {
                 wire::put_i32(&mut e, &[ids.statics.len()], &ids.statics);
                 e.str("finger_ids");
                 wire::put_i32(&mut e, &[2], &ids.fingers);
+                e.str("graspable_ids");
+                wire::put_i32(&mut e, &[ids.graspable.len()], &ids.graspable);
             }
         }
         let client = self.client.as_mut().context("connection closed")?;

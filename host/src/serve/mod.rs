@@ -70,7 +70,7 @@ pub fn metadata(factory: &Factory, label: &str, limits: &Limits, calibrated: boo
         e.str(k);
     }
     let mut optional: Vec<&str> = match variant {
-        Variant::LtmH => vec!["reset", "seed", "finger_ids", "return_motion"],
+        Variant::LtmH => vec!["reset", "seed", "finger_ids", "graspable_ids", "return_motion"],
         Variant::LtmPlanar => vec!["reset", "seed", "table_point", "table_normal", "return_motion"],
         _ => vec!["reset", "seed", "return_motion"],
     };

@@ -67,6 +67,7 @@ struct SceneIds {
     gripper: Vec<i32>,
     statics: Vec<i32>,
     fingers: Option<[i32; 2]>,
+    graspable: Vec<i32>,
 }
 
 /// One connection: its controller and the episode it is in.
@@ -248,6 +249,9 @@ impl Session {
                             cfg.static_ids.push(*id).map_err(|_| bad("`static_ids`: too many ids".into()))?;
                         }
                         cfg.finger_ids = ids.fingers;
+                        for id in &ids.graspable {
+                            cfg.graspable_ids.push(*id).map_err(|_| bad("`graspable_ids`: too many ids".into()))?;
+                        }
                         cfg.action_scale = scale;
                         let lh = LtmH::new(cfg).map_err(|e| bad(format!("LTM-H refuses the scene: {e}")))?;
                         ctl.system1_mut().kind = System1Choice::Hand(Some(lh));
@@ -362,7 +366,8 @@ fn scene(msg: &Value<'_>, variant: Variant, calib: Option<&Arc<Calibration>>) ->
     if gripper_ids.is_empty() {
         return Err(bad("`gripper_ids` is empty: LTM-H fits the gripper's motion from its pixels".into()));
     }
-    let ids = SceneIds { gripper: gripper_ids, statics: static_ids, fingers: finger_ids };
+    let graspable = wire::ids(msg, "graspable_ids")?.unwrap_or_default();
+    let ids = SceneIds { gripper: gripper_ids, statics: static_ids, fingers: finger_ids, graspable };
     Ok(Scene { camera, ids: Some(ids), table: ([0.0; 3], [0.0, 0.0, 1.0]) })
 }
 
