@@ -38,7 +38,8 @@ MARK_BEGIN, MARK_END = "<!-- grid_summary -->\n", "<!-- /grid_summary -->"
 TASKS, CAMERAS, SEEDS = [], [], []
 FULL = 0
 
-H1 = "hand-crafted (depth + segmentation lift, rigid fit)"
+H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
+H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
 S1 = "ViT-T (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
@@ -47,7 +48,7 @@ ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
     ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1,
+    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1G,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
@@ -61,7 +62,7 @@ ROWS = [
     ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
      "ltm-h model=student-quant steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps (only the student was fine-tuned on recorded motion)", H1, "ltm-h model=teacher steps=4 prev-flow=core k=10"),
-    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1,
+    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1G,
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
@@ -199,7 +200,9 @@ def summary(rows):
             continue
         k, n = r[0]["overall"]["successes"], r[0]["overall"]["episodes"]
         met = "met" if 100 * k >= goal * n else "**not met**"
-        out.append(f"- {label} ≥ {goal} %: {pct(k, n)} ({k}/{n}), {met}{partial(name, r[1])}")
+        zero = [c["task"] for c in r[0]["per_task"] if not c["successes"]]
+        zero = f"; no task at 0 %: {'**not met** (' + ', '.join(zero) + ')' if zero else 'met'}"
+        out.append(f"- {label} ≥ {goal} %: {pct(k, n)} ({k}/{n}), {met}{zero}{partial(name, r[1])}")
 
     def compare(an, bn, what, verdict):
         ra, rb = rows[an], rows[bn]
