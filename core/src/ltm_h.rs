@@ -182,7 +182,8 @@ impl LtmHConfig {
         if !(1..=MAX_STALL_STEPS).contains(&self.stall_steps) {
             return Err(Error::Config("ltm_h: stall_steps must be in 1..=MAX_STALL_STEPS"));
         }
-        let non_negative = [self.stall_m, self.grasp_radius_m, self.object_moving_m];
+        let non_negative =
+            [self.stall_m, self.grasp_radius_m, self.object_moving_m, self.grasp_approach_m, self.empty_gap_m];
         if self.finger_ids.is_some_and(|f| f[0] == f[1] || f.iter().any(|id| !self.gripper_ids.contains(id))) {
             return Err(Error::Config("ltm_h: finger_ids must be two distinct gripper_ids"));
         }
@@ -194,22 +195,15 @@ impl LtmHConfig {
         if !(self.up.is_finite() && (self.up.length() - 1.0).abs() < 1e-3) {
             return Err(Error::Config("ltm_h: up must be a unit vector"));
         }
-        let grasp_ok = self.grasp_depth_m.is_finite()
-            && self.grasp_reach_m.is_finite()
-            && self.grasp_reach_m > 0.0
-            && [self.grasp_approach_m, self.empty_gap_m].iter().all(|v| v.is_finite() && *v >= 0.0)
-            && self.grasp_max_plans > 0;
-        if !grasp_ok {
-            return Err(Error::Config(
-                "ltm_h: grasp_depth_m must be finite, grasp_reach_m > 0, grasp_approach_m and empty_gap_m ≥ 0, grasp_max_plans ≥ 1",
-            ));
+        if !self.grasp_depth_m.is_finite() || self.grasp_max_plans == 0 {
+            return Err(Error::Config("ltm_h: grasp_depth_m must be finite, grasp_max_plans ≥ 1"));
         }
-        let positive = [self.action_scale, self.converge_m, self.gain, self.grip_change_m];
+        let positive = [self.action_scale, self.converge_m, self.gain, self.grip_change_m, self.grasp_reach_m];
         if !positive.iter().all(|v| v.is_finite() && *v > 0.0)
             || !non_negative.iter().all(|v| v.is_finite() && *v >= 0.0)
         {
             return Err(Error::Config(
-                "ltm_h: action_scale, converge_m, gain, grip_change_m must be > 0; stall_m, grasp_radius_m, object_moving_m ≥ 0",
+                "ltm_h: action_scale, converge_m, gain, grip_change_m, grasp_reach_m must be > 0; stall_m, grasp_radius_m, object_moving_m, grasp_approach_m, empty_gap_m ≥ 0",
             ));
         }
         self.ransac.validate()
@@ -229,11 +223,11 @@ pub enum SubgoalSource {
     Object,
     /// Neither: the hand holds where it is.
     Hold,
-    /// The grasp point of a graspable object the forecast moves ([`LtmHConfig::graspable_ids`]).
+    /// The grasp point of a graspable object the forecast lifts ([`LtmHConfig::graspable_ids`]).
     Grasp,
 }
 
-/// A graspable object the forecast moves near the open hand, and where to grasp it.
+/// The graspable object the forecast moves most, and where to grasp it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grasp {
     /// Its segment id.
@@ -449,8 +443,12 @@ impl LtmH {
     /// The centroid of the lifted pixels of segment `id`, and how many there are.
     fn part_centroid(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], id: i32) -> (Vec3, usize) {
         self.collect(flow, depth, seg, |s| s == id);
-        let n = self.points.len();
-        (self.points.iter().fold(Vec3::ZERO, |a, &x| a + x) / n.max(1) as f32, n)
+        (self.centroid(), self.points.len())
+    }
+
+    /// The centroid of the collected points (zero when there are none).
+    fn centroid(&self) -> Vec3 {
+        self.points.iter().fold(Vec3::ZERO, |a, &x| a + x) / self.points.len().max(1) as f32
     }
 
     /// How far segment `id` slides along `axis` on top of the hand's translation `t`: the
@@ -527,9 +525,7 @@ impl LtmH {
                 best = Some(cand);
             }
             if self.cfg.graspable_ids.contains(&id) && graspable.is_none_or(|g| moved_m > g.moved_m) {
-                let up = self.cfg.up;
-                let n = self.points.len().max(1) as f32;
-                let centroid = self.points.iter().fold(Vec3::ZERO, |a, &x| a + x) / n;
+                let (up, centroid) = (self.cfg.up, self.centroid());
                 let top = self.points.iter().map(|&x| x.dot(up)).fold(f32::NEG_INFINITY, f32::max);
                 let point = centroid + up * (top - self.cfg.grasp_depth_m - centroid.dot(up));
                 let lift_m = fit.displacement(centroid).dot(up);
