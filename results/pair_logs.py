@@ -1,7 +1,10 @@
-"""Paired comparison of two `host eval --log` episode logs over the episodes both played:
+"""Paired comparison of two `host eval --log` episode logs (or `--json` reports) over the episodes both played:
 solved by each, solved only by one, and the exact sign test of those (grid_summary.sign_test).
 
 Run:  python3 results/pair_logs.py results/val/motion10600/ltm-h_motion.jsonl results/val/ltm-h_motion.jsonl
+Each side may be a comma-separated list of logs, merged (e.g. the two validation sets val/ and val2/):
+      python3 results/pair_logs.py results/val/X/ltm-h_motion.jsonl,results/val2/X/ltm-h_motion.jsonl \
+          results/val/ltm-h_motion.jsonl,results/val2/ltm-h_motion.jsonl
 """
 import json
 import pathlib
@@ -10,16 +13,35 @@ import sys
 from grid_summary import sign_test
 
 
-def episodes(path):
-    lines = [json.loads(line) for line in pathlib.Path(path).read_text().splitlines() if line.strip()]
-    if not lines or lines[0].get("format") != "ltm-sim-eval-log/1":
-        sys.exit(f"{path}: not a `host eval --log` episode log")
-    return {(e["task"], e["camera"], e["seed"]): bool(e["success"]) for e in lines[1:]}
+def episodes(paths):
+    out = {}
+    for path in paths.split(","):
+        log = log_episodes(path)
+        if out.keys() & log.keys():
+            sys.exit(f"{path}: repeats episodes of an earlier log on the same side")
+        out.update(log)
+    return out
+
+
+def log_episodes(path):
+    """A `host eval --log` episode log, or a `host eval --json` report (its `episodes`)."""
+    text = pathlib.Path(path).read_text()
+    if path.endswith(".json"):
+        report = json.loads(text)
+        if report.get("format") != "ltm-sim-eval/1":
+            sys.exit(f"{path}: not a `host eval --json` report")
+        rows = report["episodes"]
+    else:
+        lines = [json.loads(line) for line in text.splitlines() if line.strip()]
+        if not lines or lines[0].get("format") != "ltm-sim-eval-log/1":
+            sys.exit(f"{path}: not a `host eval --log` episode log")
+        rows = lines[1:]
+    return {(e["task"], e["camera"], e["seed"]): bool(e["success"]) for e in rows}
 
 
 def main():
     if len(sys.argv) != 3:
-        sys.exit("usage: python3 results/pair_logs.py A.jsonl B.jsonl")
+        sys.exit("usage: python3 results/pair_logs.py A.jsonl[,A2.jsonl...] B.jsonl[,B2.jsonl...]")
     a, b = (episodes(p) for p in sys.argv[1:])
     both = sorted(a.keys() & b.keys())
     if not both:

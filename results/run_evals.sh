@@ -9,11 +9,11 @@ H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
 PLANAR="button-top,button-front,push,drawer-open,drawer-close,door-open,door-close,faucet-turn"
-# grid/ and val/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
+# grid/, val/ and val2/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
 run() {
   local name=$1; shift; echo "== $name: $*"
   mkdir -p "results/$(dirname "$name")"
-  local log=(); [[ $name == grid/* || $name == val/* ]] && log=(--log "results/$name.jsonl")
+  local log=(); [[ $name == grid/* || $name == val/* || $name == val2/* ]] && log=(--log "results/$name.jsonl")
   $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" "${log[@]}" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"
 }
 declare -A E=(
@@ -41,6 +41,10 @@ declare -A E=(
   [val/ltm-h_motion-quant]="--policy ltm-h --model motion-quant $ALL --seeds 50..54"
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
   [val/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 50..54"
+  # a second validation set (seeds 54..57, in no training root, 144 episodes) from session 22: with
+  # val/ it makes 288 episodes, enough to tell apart two System 2s a few points apart
+  [val2/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 54..58"
+  [val2/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 54..58"
   # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
   [val/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 50..54"
   [val/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 50..54"
