@@ -25,14 +25,23 @@ def episodes(paths):
 
 def log_episodes(path):
     """A `host eval --log` episode log, or a `host eval --json` report (its `episodes`)."""
-    text = pathlib.Path(path).read_text()
+    try:
+        text = pathlib.Path(path).read_text()
+    except OSError as e:
+        sys.exit(f"{path}: {e.strerror}")
     if path.endswith(".json"):
-        report = json.loads(text)
+        try:
+            report = json.loads(text)
+        except json.JSONDecodeError as e:
+            sys.exit(f"{path}: not JSON ({e})")
         if report.get("format") != "ltm-sim-eval/1":
             sys.exit(f"{path}: not a `host eval --json` report")
         rows = report["episodes"]
     else:
-        lines = [json.loads(line) for line in text.splitlines() if line.strip()]
+        try:
+            lines = [json.loads(line) for line in text.splitlines() if line.strip()]
+        except json.JSONDecodeError as e:
+            sys.exit(f"{path}: not a `host eval --log` episode log (a line is not JSON: {e})")
         if not lines or lines[0].get("format") != "ltm-sim-eval-log/1":
             sys.exit(f"{path}: not a `host eval --log` episode log")
         rows = lines[1:]
