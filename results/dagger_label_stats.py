@@ -14,6 +14,9 @@ import sys
 
 import numpy as np
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "models"))
+from ltm_data import episodes  # noqa: E402  (the dataset reader's episode listing: skips partial episodes)
+
 
 def main():
     ap = argparse.ArgumentParser()
@@ -29,12 +32,11 @@ def main():
     print("| episode | outcome | steps | labels | up (share of steps) | mean hand height (m) |")
     print("|---|---|---|---|---|---|")
     found = 0
-    for meta in sorted(root.glob("*/*/*/meta.json")):
-        ep = meta.parent
+    for ep in episodes(root):
         task, cam = ep.parent.parent.name, ep.parent.name
         if (tasks and task not in tasks) or (cams and cam not in cams):
             continue
-        m = json.loads(meta.read_text())
+        m = json.loads((ep / "meta.json").read_text())
         relabel = (ep / "expert_actions.npy").exists()
         act = np.load(ep / ("expert_actions.npy" if relabel else "actions.npy"))
         if act.ndim != 2 or act.shape[1] < 3 or len(act) == 0:

@@ -42,7 +42,7 @@ declare -A E=(
   [val/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 50..54"
   [val/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 50..54"
   # a second validation set (seeds 54..57, in no training root, 144 episodes) from session 22: with
-  # val/ it makes 288 episodes, enough to tell apart two System 2s a few points apart
+  # val/ it makes 288 episodes, which separate two System 2s about 8 points apart (pair_logs.py)
   [val2/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 54..58"
   [val2/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 54..58"
   # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
