@@ -16,6 +16,13 @@ const CLOSE: f32 = 1.0;
 const PADDLE: f64 = 0.016;
 /// Safe travel height of the fingertips (m).
 const TRAVEL_Z: f64 = 0.2;
+/// A teacher ([`Expert::teacher`]) whose hand is low (below [`TEACH_LOW_Z`]) and within this xy
+/// distance of an arc's start lines up over the start at the hand's height instead of rising to
+/// [`TRAVEL_Z`] first (m); a teacher whose hand strays this far from the start or the handle it
+/// was on starts the approach over.
+const TEACH_NEAR: f64 = 0.05;
+/// Below this fingertip height a teacher's approach counts as low (m).
+const TEACH_LOW_Z: f64 = TRAVEL_Z - 0.05;
 
 fn toward(ee: [f64; 3], goal: [f64; 3], grip: f32) -> [f32; 4] {
     let a = |i: usize| ((goal[i] - ee[i]) * GAIN).clamp(-1.0, 1.0) as f32;
@@ -37,17 +44,32 @@ fn rot_z(theta: f64, p: [f64; 2]) -> [f64; 2] {
 }
 
 /// The scripted expert of one task.
+///
+/// Its phases advance on its own progress, which is right when it acts. Shadowing another
+/// policy ([`crate::relabel::Relabel`]) it must also answer for states it would never reach;
+/// [`Expert::teacher`] is the variant that does: on its own episodes it acts exactly as
+/// [`Expert::new`].
 #[derive(Debug, Clone)]
 pub struct Expert {
     task: Task,
     phase: u8,
     timer: u32,
+    teacher: bool,
 }
 
 impl Expert {
     /// The expert for `task`, at its first phase.
     pub fn new(task: Task) -> Self {
-        Expert { task, phase: 0, timer: 0 }
+        Expert { task, phase: 0, timer: 0, teacher: false }
+    }
+
+    /// The expert for `task` as a DAgger teacher: where the hand of the policy it shadows is
+    /// low beside the start of a door, drawer or faucet arc, it lines up over the start and
+    /// descends instead of rising to the travel height first (which is what [`Expert::new`]
+    /// says from there, since it has not yet reached the start itself); where that hand strays
+    /// from the start or slips off the handle it was on, it approaches again.
+    pub fn teacher(task: Task) -> Self {
+        Expert { teacher: true, ..Expert::new(task) }
     }
 
     fn go(&mut self, phase: u8) {
@@ -159,14 +181,33 @@ impl Expert {
 
     /// Phases 0–1: travel above `start` and descend onto it; phase 2: move towards `next`
     /// (recomputed by the caller every step).
+    ///
+    /// A teacher also starts over (phase 0) when the hand strays [`TEACH_NEAR`] from the start
+    /// in xy during phase 1, or that far from `start` in phase 2: the callers that follow the
+    /// arc through here (door-open, drawer-open) pass the handle the hand holds as `start`.
     fn follow_arc(&mut self, ee: [f64; 3], start: [f64; 3], next: [f64; 3], grip: f32) -> Result<[f32; 4]> {
+        if self.teacher {
+            let strayed = match self.phase {
+                1 => dist_xy(ee, start) > TEACH_NEAR,
+                0 => false,
+                _ => dist(ee, start) > TEACH_NEAR,
+            };
+            if strayed {
+                self.go(0);
+            }
+        }
         let above = [start[0], start[1], TRAVEL_Z];
         match self.phase {
             0 => {
                 if dist_xy(ee, above) < 0.01 {
                     self.go(1);
                 }
-                Ok(toward(ee, [above[0], above[1], ee[2].max(TRAVEL_Z - 0.02)], grip))
+                let z = if self.teacher && ee[2] < TEACH_LOW_Z && dist_xy(ee, start) < TEACH_NEAR {
+                    ee[2].max(start[2])
+                } else {
+                    ee[2].max(TRAVEL_Z - 0.02)
+                };
+                Ok(toward(ee, [above[0], above[1], z], grip))
             }
             1 => {
                 if dist(ee, start) < 0.008 {

@@ -5,7 +5,9 @@
 //!
 //! The expert is a phase machine ([`Expert`]), so a *shadow* expert watches the real episode
 //! every step (its phase follows the states the acting policy produces); its look-ahead runs
-//! on a fork of the physics ([`Env`]'s `clone`), which continues bit-identically.
+//! on a fork of the physics ([`Env`]'s `clone`), which continues bit-identically. The shadow is
+//! [`Expert::teacher`]: the acting expert's phases wait for its own progress, so beside a door
+//! the acting policy has not hooked it would say "rise to the travel height" at every step.
 
 use anyhow::{Context, Result};
 
@@ -106,7 +108,7 @@ impl<'p> Relabel<'p> {
     pub fn new(inner: Box<dyn Policy + 'p>, task: crate::Task, camera: &'static str, stride: usize, k: usize) -> Self {
         Relabel {
             inner,
-            shadow: Expert::new(task),
+            shadow: Expert::teacher(task),
             camera,
             stride: stride.max(1),
             k,

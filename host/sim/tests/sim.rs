@@ -509,3 +509,62 @@ fn a_policy_without_system_2_leaves_no_seen_motion() {
     assert!(!dir.join("seen_flow.npy").exists() && !dir.join("seen_j.npy").exists());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The expert acting, with a teacher beside it that must say the same at every step.
+struct WithTeacher {
+    acting: Expert,
+    teacher: Expert,
+    disagreements: usize,
+}
+
+impl ltm_sim::Policy for WithTeacher {
+    fn act(&mut self, env: &Env, _: Option<&ltm_sim::Frame>) -> anyhow::Result<[f32; 4]> {
+        let a = self.acting.act(env)?;
+        if self.teacher.act(env)? != a {
+            self.disagreements += 1;
+        }
+        Ok(a)
+    }
+}
+
+#[test]
+fn the_teacher_acts_as_the_expert_on_the_experts_own_episodes() {
+    for task in ALL_TASKS {
+        for seed in 0..4 {
+            let mut p = WithTeacher { acting: Expert::new(task), teacher: Expert::teacher(task), disagreements: 0 };
+            let rec = play(task, seed, &mut p, None).unwrap();
+            assert_eq!(
+                p.disagreements,
+                0,
+                "{} seed {seed}: {} of {} steps",
+                task.name(),
+                p.disagreements,
+                rec.actions.len()
+            );
+        }
+    }
+}
+
+/// Drawer-open, seed 0: the hand is put low in front of the handle, 4 cm from the point the
+/// expert hooks, as a learned policy that has not quite found the hook leaves it.
+#[test]
+fn beside_a_drawer_handle_the_teacher_lines_up_where_the_expert_rises() {
+    let task = Task::DrawerOpen;
+    let mut env = Env::new(task, 0).unwrap();
+    let bar = env.geom_pos("drawer_handle").unwrap();
+    let hook = [bar[0], bar[1] + 0.031, 0.05];
+    let spot = [hook[0], hook[1] - 0.04, hook[2] + 0.03];
+    for _ in 0..80 {
+        let ee = env.ee();
+        let a = |i: usize| ((spot[i] - ee[i]) * 25.0).clamp(-1.0, 1.0) as f32;
+        env.step([a(0), a(1), a(2), 1.0]);
+    }
+    let ee = env.ee();
+    let off = ((ee[0] - spot[0]).powi(2) + (ee[1] - spot[1]).powi(2) + (ee[2] - spot[2]).powi(2)).sqrt();
+    assert!(off < 0.015, "the hand reached {ee:?}, {off} m from {spot:?}");
+    let expert = Expert::new(task).act(&env).unwrap();
+    let teacher = Expert::teacher(task).act(&env).unwrap();
+    assert!(expert[2] > 0.5, "the expert rises to its travel height first: {expert:?}");
+    assert!(teacher[2].abs() < 0.1, "the teacher keeps the hand's height: {teacher:?}");
+    assert!(teacher[1] > 0.5, "and moves towards the hook: {teacher:?}");
+}
