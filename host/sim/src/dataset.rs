@@ -474,6 +474,13 @@ pub fn record_with(
         bail!("--k ({}) must be a positive multiple of --frame-stride ({})", cfg.k_steps, cfg.frame_stride);
     }
     fs::create_dir_all(&cfg.root).with_context(|| format!("creating {}", cfg.root.display()))?;
+    // one recorder per root: a second would take the first one's `.tmp` for stale and both
+    // would write the same episodes; the lock goes with the process, however it ends
+    let lock_path = cfg.root.join(".record.lock");
+    let lock = fs::File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+    if lock.try_lock().is_err() {
+        bail!("{}: another recording is writing this dataset root (lock {})", cfg.root.display(), lock_path.display());
+    }
     index_dataset(cfg, vec![])?; // refuses to mix settings with what is already there
     let tmp = cfg.root.join(".tmp");
     if tmp.exists() {

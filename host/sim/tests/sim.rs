@@ -143,6 +143,21 @@ fn button_top_seed2(root: &std::path::Path, keep_failures: bool) -> RecordConfig
 }
 
 #[test]
+fn a_second_recorder_on_the_same_root_is_refused() {
+    let root = scratch("dataset_locked");
+    std::fs::create_dir_all(&root).unwrap();
+    // what a running `host sim record` holds for its whole run
+    let held = std::fs::File::create(root.join(".record.lock")).unwrap();
+    held.try_lock().unwrap();
+    let e = format!("{:#}", dataset::record(&button_top_seed2(&root, true), |_| {}).unwrap_err());
+    assert!(e.contains("another recording is writing this dataset root"), "{e}");
+    assert!(!root.join("button-top").exists(), "nothing was written");
+    drop(held);
+    let index = dataset::record(&button_top_seed2(&root, true), |_| {}).unwrap();
+    assert_eq!(index.episodes.len(), 1, "once the other recorder is gone the root records");
+}
+
+#[test]
 fn dataset_roundtrip_and_resume() {
     let root = scratch("dataset");
     let cfg = button_top_seed2(&root, true);
