@@ -21,6 +21,9 @@ Run:  models/.venv/bin/python models/train_vit.py --shards models/data/s1/train 
 `--seen-prob P` uses, in shards of a DAgger recording whose policy had a System 2 (`host sim record
 --policy ltm-s --model motion`), the forecast its System 1 acted on as the motion of a share P of
 their pairs: [forecast made at x_i, x_i, the recorded frame], the loop's input at that step.
+`--relabelled-j0` draws the pairs of relabelled (DAgger) episodes at j = 0 only: there the motion
+starts at the state the label is from, while at j > 0 the acting policy may have left that motion's
+path in between (the expert's own pairs never do).
 `--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
 zero in every input, as `host eval --policy sys1-only` feeds them.
 Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
@@ -46,9 +49,10 @@ class FramePool:
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
     SEEN = ("seen_flow", "seen_rgb", "seen_j")
 
-    def __init__(self, roots, seen_prob=0.0):
+    def __init__(self, roots, seen_prob=0.0, relabelled_j0=False):
         self.roots = T.shard_roots(roots)
         self.seen_prob = seen_prob
+        self.relabelled_j0 = relabelled_j0
         self.shards, self.names, self.weights = [], set(), []
         self.k_frames = None
         self.rescan()
@@ -99,7 +103,7 @@ class FramePool:
         while True:
             i = int(rng.integers(len(s["step"])))
             e = int(s["episode"][i])
-            j = int(rng.integers(self.k_frames))
+            j = 0 if self.relabelled_j0 and s["meta"]["relabelled"][e] else int(rng.integers(self.k_frames))
             ij = i + j
             if ij < s["ep_end"][e] and s["step"][ij] < s["n_act"][e]:
                 return i, ij, int(s["act_start"][e] + s["step"][ij])
@@ -202,6 +206,8 @@ def main():
     ap.add_argument("--stop-after-minutes", type=float, default=None, help="checkpoint and exit after this long")
     ap.add_argument("--no-motion", action="store_true",
                     help="zero the motion channels of every input: the sys1-only baseline, trained as it is run")
+    ap.add_argument("--relabelled-j0", action="store_true",
+                    help="pairs of relabelled (DAgger) episodes only at j = 0, where the motion starts at the labelled state")
     ap.add_argument("--seen-prob", type=float, default=0.0,
                     help="in shards that kept what System 1 saw (a DAgger recording of a policy with a System 2), "
                          "the share of pairs whose motion is that forecast instead of the expert's exact motion")
@@ -214,7 +220,7 @@ def main():
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    pool, val_pool = FramePool(a.shards, a.seen_prob), FramePool(a.val_shards)
+    pool, val_pool = FramePool(a.shards, a.seen_prob, a.relabelled_j0), FramePool(a.val_shards)
     if val_pool.k_frames != pool.k_frames:
         raise SystemExit(f"--val-shards k_frames {val_pool.k_frames} != --shards {pool.k_frames}")
     print(f"train: {pool.describe()}\nval:   {val_pool.describe()}", flush=True)
