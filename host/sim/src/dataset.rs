@@ -464,6 +464,17 @@ impl core::fmt::Debug for Actor<'_, '_> {
     }
 }
 
+/// Takes the advisory lock at `lock_path` (created if missing) for whoever writes `what`, or
+/// fails with "`what`: another `busy` (lock …)". The lock lasts as long as the returned file;
+/// the OS releases it when the process ends, however it ends.
+pub(crate) fn hold_lock(lock_path: &Path, what: &Path, busy: &str) -> Result<fs::File> {
+    let lock = fs::File::create(lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+    if lock.try_lock().is_err() {
+        bail!("{}: another {busy} (lock {})", what.display(), lock_path.display());
+    }
+    Ok(lock)
+}
+
 /// [`record`] with another actor: the expert, or a policy the expert relabels.
 pub fn record_with(
     cfg: &RecordConfig,
@@ -476,11 +487,7 @@ pub fn record_with(
     fs::create_dir_all(&cfg.root).with_context(|| format!("creating {}", cfg.root.display()))?;
     // one recorder per root: a second would take the first one's `.tmp` for stale and both
     // would write the same episodes; the lock goes with the process, however it ends
-    let lock_path = cfg.root.join(".record.lock");
-    let lock = fs::File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
-    if lock.try_lock().is_err() {
-        bail!("{}: another recording is writing this dataset root (lock {})", cfg.root.display(), lock_path.display());
-    }
+    let _lock = hold_lock(&cfg.root.join(".record.lock"), &cfg.root, "recording is writing this dataset root")?;
     index_dataset(cfg, vec![])?; // refuses to mix settings with what is already there
     let tmp = cfg.root.join(".tmp");
     if tmp.exists() {

@@ -224,11 +224,8 @@ fn open_log(path: &Path, cfg: &EvalConfig) -> Result<(Vec<EpisodeResult>, Episod
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let lock_path = path.with_extension("jsonl.lock");
-    let lock = File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
-    if lock.try_lock().is_err() {
-        bail!("{}: another evaluation is writing this episode log (lock {})", path.display(), lock_path.display());
-    }
+    let lock =
+        crate::dataset::hold_lock(&path.with_extension("jsonl.lock"), path, "evaluation is writing this episode log")?;
     let mut done: Vec<EpisodeResult> = vec![];
     if path.exists() {
         let bytes = fs::read(path).with_context(|| format!("reading the episode log {}", path.display()))?;
