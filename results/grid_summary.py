@@ -40,7 +40,8 @@ FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
-S1 = "ViT-T (DAgger round 2, session 18)"
+S1 = "ViT-T (DAgger rounds 4–8 at j = 0, session 24)"
+S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
@@ -54,6 +55,8 @@ ROWS = [
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
     ("sys1-only_nomotion", "only learned System 1, trained without motion", "none (zero motion)", S1_NOMOTION,
      "sys1-only"),
@@ -66,6 +69,8 @@ ROWS = [
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-s18", "LTM-S, oracle motion, session 18's ViT-T", "exact motion of the expert's next k steps",
+     S1_S18, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-prev", "LTM-S, oracle motion, previous ViT-T", "exact motion of the expert's next k steps",
      S1_PREV, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
 ]
@@ -247,10 +252,14 @@ def summary(rows):
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
             gain("motion − student"))
-    compare("ltm-s_oracle", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-s18", "the ViT-T of session 24 against session 18's "
+            "(LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_oracle_vit-s18", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
             "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_motion", "ltm-s_oracle", "the ViT-T on the fast System 2's forecasts against on oracle motion",
             gain("forecast − oracle"))
+    compare("ltm-s_motion_vit-s18", "ltm-s_oracle_vit-s18", "session 18's ViT-T on the fast System 2's forecasts "
+            "against on oracle motion", gain("forecast − oracle"))
     compare("ltm-h_student", "ltm-h_student_prev-zero", "previous motion from the core's flow ≥ zero motion", at_least)
     compare("ltm-h_student", "ltm-h_teacher4", "student within 5 points of the teacher (or above it)", within5)
     compare("ltm-h_student", "ltm-h_student-quant", "int8 weights", diff)
