@@ -46,6 +46,7 @@ declare -A E=(
   [val2/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 54..58"
   [val2/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 54..58"
   [val2/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 54..58"
+  [val2/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 54..58"
   # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
   [val/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 50..54"
   [val/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 50..54"
