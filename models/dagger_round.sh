@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# One DAgger round of the ViT-T (issue 20): a checkpoint acts as LTM-S's System 1 with the
+# simulator's exact motion on 6 fresh seeds (216 episodes, in two chunks of 3 seeds), every
+# state is relabelled by the DAgger teacher (`Expert::teacher`), and each chunk is packed into
+# System-1 shards under models/data/s1/daggerN as soon as it is recorded, so a running
+# `train_vit.py` with that root in --shards picks it up at its next rescan.
+#
+#   bash models/dagger_round.sh N CHECKPOINT FIRST_SEED
+#   bash models/dagger_round.sh 10 models/resume/system1_vit_p8d6_s24.resume.pt 816
+#
+# Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN.
+# Solved counts: `grep -c '(success' models/data/dagger_rN/eps_*.log` (the record logs).
+# Never give it the validation seeds 50-57 or the grid seeds 100-124.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+[ $# -eq 3 ] || { echo "usage: $0 N CHECKPOINT FIRST_SEED" >&2; exit 2; }
+n=$1 ckpt=$2 first=$3
+[ -f "$ckpt" ] || { echo "no checkpoint $ckpt" >&2; exit 1; }
+if (( first < 125 && first + 6 > 50 )); then
+  echo "seeds $first..$((first + 6)) overlap the validation (50-57) or grid (100-124) seeds" >&2; exit 1
+fi
+host="$here/../target/release/host" py="$here/.venv/bin/python"
+[ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
+dir="$here/data/dagger_r$n" models="$here/data/dagger_r$n/model"
+mkdir -p "$dir"
+if [ ! -f "$models/.exported" ]; then
+  rm -rf "$models"
+  cp -r "$here/trained" "$models"
+  "$py" "$here/export_trained.py" --system1 "$ckpt" --out "$models" > "$dir/export.log" 2>&1
+  echo "$ckpt" > "$models/.exported"
+fi
+for c in 0 3; do
+  s=$((first + c)) e=$((first + c + 3))
+  [ -f "$dir/eps_$s.packed" ] && continue
+  rm -rf "$dir/eps_$s"
+  "$host" sim record --policy ltm-s --model oracle --models "$models" --seeds "$s..$e" --frame-stride 2 \
+    --out "$dir/eps_$s" > "$dir/eps_$s.log" 2>&1
+  "$py" "$here/shard_data.py" --system1 --data "$dir/eps_$s" --out "$here/data/s1/dagger$n" --delete-episodes \
+    >> "$dir/eps_$s.log" 2>&1
+  touch "$dir/eps_$s.packed"
+done
+echo "round $n: $(cat "$dir"/eps_*.log | tr '\r' '\n' | grep -c 'written (success') of 216 solved"
