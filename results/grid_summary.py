@@ -40,7 +40,8 @@ FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
-S1 = "ViT-T (DAgger rounds 4–8 at j = 0, session 24)"
+S1 = "ViT-T (session 24's, two more DAgger rounds at j = 0, session 25)"
+S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
@@ -69,6 +70,8 @@ ROWS = [
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-s24", "LTM-S, oracle motion, session 24's ViT-T", "exact motion of the expert's next k steps",
+     S1_S24, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s18", "LTM-S, oracle motion, session 18's ViT-T", "exact motion of the expert's next k steps",
      S1_S18, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-prev", "LTM-S, oracle motion, previous ViT-T", "exact motion of the expert's next k steps",
@@ -252,7 +255,9 @@ def summary(rows):
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
             gain("motion − student"))
-    compare("ltm-s_oracle", "ltm-s_oracle_vit-s18", "the ViT-T of session 24 against session 18's "
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-s24", "the ViT-T of session 25 against session 24's "
+            "(LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_oracle_vit-s24", "ltm-s_oracle_vit-s18", "the ViT-T of session 24 against session 18's "
             "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_oracle_vit-s18", "ltm-s_oracle_vit-prev", "the ViT-T of session 18 against the previous one "
             "(LTM-S, oracle motion)", gain("new − previous"))
