@@ -40,7 +40,7 @@ FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
-S1 = "ViT-T (session 24's, two more DAgger rounds at j = 0, session 25)"
+S1 = "ViT-T (session 24's + DAgger round 10 at j = 0, session 25)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
