@@ -8,8 +8,8 @@
 #   bash models/dagger_round.sh N CHECKPOINT FIRST_SEED
 #   bash models/dagger_round.sh 10 models/resume/system1_vit_p8d6_s24.resume.pt 816
 #
-# Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN.
-# Solved counts: `grep -c '(success' models/data/dagger_rN/eps_*.log` (the record logs).
+# Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN (a
+# second call for round N with another checkpoint is refused). Prints the round's solved count.
 # Never give it the validation seeds 50-57 or the grid seeds 100-124.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -17,12 +17,15 @@ here="$(cd "$(dirname "$0")" && pwd)"
 n=$1 ckpt=$2 first=$3
 [ -f "$ckpt" ] || { echo "no checkpoint $ckpt" >&2; exit 1; }
 if (( first < 125 && first + 6 > 50 )); then
-  echo "seeds $first..$((first + 6)) overlap the validation (50-57) or grid (100-124) seeds" >&2; exit 1
+  echo "seeds $first..$((first + 6)) overlap seeds 50-124, kept out of training (validation 50-57, grid 100-124)" >&2; exit 1
 fi
 host="$here/../target/release/host" py="$here/.venv/bin/python"
 [ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
 dir="$here/data/dagger_r$n" models="$here/data/dagger_r$n/model"
 mkdir -p "$dir"
+if [ -f "$models/.exported" ] && [ "$(cat "$models/.exported")" != "$ckpt" ]; then
+  echo "round $n was exported from $(cat "$models/.exported"), not $ckpt (remove $dir to start it over)" >&2; exit 1
+fi
 if [ ! -f "$models/.exported" ]; then
   rm -rf "$models"
   cp -r "$here/trained" "$models"

@@ -22,7 +22,7 @@ mkdir -p "$here/data"
 [ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
 for ((s = first; s < end; s += chunk)); do
   e=$(( s + chunk < end ? s + chunk : end ))
-  if (( s < 125 && e > 50 )); then echo "seeds $s..$e overlap the validation (50-53) or grid (100-124) seeds" >&2; exit 1; fi
+  if (( s < 125 && e > 50 )); then echo "seeds $s..$e overlap seeds 50-124, kept out of training (validation 50-57, grid 100-124)" >&2; exit 1; fi
   raw="$here/data/raw_$s"
   "$host" sim record --out "$raw" --seeds "$s..$e" "${record[@]}" > "$raw.log" 2>&1
   "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$out" --delete-episodes "${pack[@]}"
