@@ -299,6 +299,14 @@ def quant_of(a, out):
         cp.write_text("\n".join(lines[:at] + [line] + lines[at:]) + "\n")
 
 
+def empty_roots_note(shards):
+    """`train_vit.py --shards` roots (relative to models/, where it runs) that hold no shard here: a run
+    lists rounds it has not recorded yet, and a card should not read as if it trained on them."""
+    roots = [r.rsplit(":", 1)[0] if r.rsplit(":", 1)[-1].isdigit() else r for r in shards.split(",")]
+    empty = [r for r in roots if not any((pathlib.Path(__file__).parent / r).glob("shard_*"))]
+    return f" ({', '.join(f'`{r}`' for r in empty)} empty when exported)" if empty else ""
+
+
 def export_vit(a, out, rng, s, ck):
     """A `train_vit.py` checkpoint: its EMA weights, its architecture, its own card."""
     vit = N.make_vit(ck["config"], s)
@@ -317,7 +325,8 @@ def export_vit(a, out, rng, s, ck):
         f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input "
         f"[{vit_motion_input(ta)}, x_i, x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
         "the shadow expert's, with its motion from the visited x_i)",
-        f"- data: System-1 shards `{ta['shards']}`, validation `{ta['val_shards']}` (models/shard_data.py --system1)",
+        f"- data: System-1 shards `{ta['shards']}`{empty_roots_note(ta['shards'])}, validation `{ta['val_shards']}` "
+        "(models/shard_data.py --system1)",
         f"- validation ({ta['val']} held-out pairs, EMA weights): action MSE {last.get('val_mse', float('nan')):.4f}, "
         f"median translation angle {last.get('val_angle_median_deg', float('nan')):.1f} deg, grip accuracy "
         f"{last.get('val_grip_acc', float('nan')):.3f}",
