@@ -80,6 +80,8 @@ fn bad_data_and_unknown_models_are_named_errors() {
     let err = |a: &Args| format!("{:#}", evaluate(a, false).unwrap_err());
     let e = err(&args(&root, "no-such-variant"));
     assert!(e.contains("no system2 model \"no-such-variant\""), "{e}");
+    let e = err(&args(&root, "oracle-teacher"));
+    assert!(e.contains("oracle-teacher") && e.contains("recorded motion"), "{e}");
     let e = err(&args(&root.join("nothing-here"), "oracle"));
     assert!(e.contains("dataset.json"), "{e}");
 

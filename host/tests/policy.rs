@@ -173,9 +173,25 @@ fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
 
 #[test]
 fn the_motion_system_1_saw_is_the_forecast_of_its_step_with_j_counting_from_it() {
-    // with oracle motion the forecast is the expert's look-ahead from the forecast's state, which
-    // a shadow expert kept here gives independently
-    let a = LtmArgs { model: ModelArgs::new("oracle"), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
+    seen_motion_is_the_look_ahead_of("oracle", ltm_sim::Expert::new);
+}
+
+#[test]
+fn oracle_teacher_forecasts_the_dagger_teachers_look_ahead_under_its_own_name() {
+    seen_motion_is_the_look_ahead_of("oracle-teacher", ltm_sim::Expert::teacher);
+    // an evaluation log keyed by identity never mixes the two oracles' episodes
+    let id = |m: &str| {
+        let a = LtmArgs { model: ModelArgs::new(m), prev_flow: PrevMotionSource::Zero, k: 10, model_threads: 1 };
+        Factory::new(Variant::LtmH, &a, 64).unwrap().identity()
+    };
+    assert_ne!(id("oracle"), id("oracle-teacher"));
+    assert!(id("oracle-teacher").contains("system2 oracle-teacher;"), "{}", id("oracle-teacher"));
+}
+
+/// With oracle motion the forecast is the shadow expert's look-ahead from the forecast's state,
+/// which a shadow kept here (`shadow_of`) gives independently.
+fn seen_motion_is_the_look_ahead_of(model: &str, shadow_of: fn(Task) -> ltm_sim::Expert) {
+    let a = LtmArgs { model: ModelArgs::new(model), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
     let (task, seed) = (Task::DrawerOpen, 3);
     let mut env = Env::new(task, seed).unwrap();
@@ -183,7 +199,7 @@ fn the_motion_system_1_saw_is_the_forecast_of_its_step_with_j_counting_from_it()
     let id = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
     let mut p = factory.policy(task, "corner_right", seed).unwrap();
     assert!(p.seen_motion().is_none(), "nothing is seen before the first step");
-    let mut shadow = ltm_sim::Expert::new(task);
+    let mut shadow = shadow_of(task);
     let (mut forecasts, mut moving, mut last_j) = (0, 0, None);
     let px = |v: f32| (v - 0.5) * 2.0 * ltm_core::config::MOTION_RANGE * 64.0;
     for step in 0..16 {
@@ -211,4 +227,44 @@ fn the_motion_system_1_saw_is_the_forecast_of_its_step_with_j_counting_from_it()
     }
     assert!(forecasts >= 3, "{forecasts} forecasts in 16 steps with k = 5");
     assert!(moving > 0, "no forecast moved: the comparison would hold for any zero field");
+}
+
+#[test]
+fn oracle_teacher_descends_beside_the_drawer_where_the_expert_would_rise_first() {
+    // a hand held low beside the drawer's hook (below the teacher's low height, within its
+    // near distance): the teacher lines up at that height, the expert rises to the travel
+    // height first; the oracle-teacher's forecast is the teacher's look-ahead, not the expert's
+    let a =
+        LtmArgs { model: ModelArgs::new("oracle-teacher"), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
+    let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
+    let (task, seed) = (Task::DrawerOpen, 3);
+    let mut env = Env::new(task, seed).unwrap();
+    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
+    let id = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let mut p = factory.policy(task, "corner_right", seed).unwrap();
+    let bar = env.geom_pos("drawer_handle").unwrap();
+    let low = [bar[0] + 0.02, bar[1], 0.10];
+    let (mut expert, mut teacher) = (ltm_sim::Expert::new(task), ltm_sim::Expert::teacher(task));
+    let (mut forecasts, mut differed) = (0, 0);
+    for step in 0..60 {
+        let f = r.render(env.data_mut(), id).unwrap();
+        let cam = ltm_sim::render::camera_of(env.data(), id, 64, 64).unwrap();
+        let want = ltm_sim::relabel::expert_motion(&env, &teacher, 5, &cam, &f).unwrap().encoded();
+        let other = ltm_sim::relabel::expert_motion(&env, &expert, 5, &cam, &f).unwrap().encoded();
+        p.act(&env, Some(&f)).unwrap(); // the policy's own action is not taken: the test holds the hand
+        teacher.act(&env).unwrap();
+        expert.act(&env).unwrap();
+        let ee = env.ee();
+        let toward = |i: usize| ((low[i] - ee[i]) * 25.0).clamp(-1.0, 1.0) as f32;
+        env.step([toward(0), toward(1), toward(2), 1.0]);
+        let seen = p.seen_motion().unwrap();
+        if seen.j == 0 {
+            let gap = |w: &[f32]| seen.flow.iter().zip(w).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(gap(&want) < 1e-3, "step {step}: the forecast is {} from the teacher's look-ahead", gap(&want));
+            forecasts += 1;
+            differed += usize::from(gap(&other) > 1e-2);
+        }
+    }
+    assert!(forecasts >= 10, "{forecasts} forecasts in 60 steps with k = 5");
+    assert!(differed >= 2, "only {differed} of {forecasts} forecasts told the teacher from the expert");
 }

@@ -488,6 +488,12 @@ pub fn evaluate(a: &Args, progress: bool) -> Result<Report> {
     let index = read_index(&a.data)?;
     let ltm = LtmArgs { model: a.model.clone(), prev_flow: PrevMotionSource::Gt, k: index.k_steps, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &ltm, index.size)?;
+    if factory.is_oracle_teacher() {
+        bail!(
+            "--model {}: eval-forecast's oracle is the recorded motion of the expert's own episodes; use --model oracle",
+            a.model.model
+        );
+    }
     let system2 = factory.describe();
     if progress {
         eprintln!("eval-forecast: {} episodes of {}; {system2}", index.episodes.len(), a.data.display());

@@ -51,7 +51,7 @@ pub fn bind(a: &Args) -> Result<Server> {
     }
     let factory = Arc::new(Factory::new(variant, &a.ltm, a.size)?);
     if factory.is_oracle() {
-        bail!("--model oracle needs the simulator's expert; serve a trained model (motion, student, …)");
+        bail!("--model {} needs the simulator's expert; serve a trained model (motion, student, …)", a.ltm.model.model);
     }
     let calib = match &a.calib {
         Some(p) if variant.hand_crafted() => Some(Arc::new(Calibration::load(p)?)),

@@ -26,8 +26,8 @@ pub struct LtmPolicy<'f> {
     past: Option<(Frame, Vec<Pose>)>,
     record: bool,
     instruction: Option<String>,
-    /// `--model oracle`: the expert run alongside on the real episode (its actions unused; its
-    /// look-ahead runs on a fork of the physics).
+    /// `--model oracle` (`oracle-teacher`): the expert (its DAgger teacher) run alongside on the
+    /// real episode (its actions unused; its look-ahead runs on a fork of the physics).
     shadow: Option<ltm_sim::Expert>,
     /// Where the shadow expert's end effector is at the end of the last look-ahead.
     expert_to: Option<[f32; 3]>,
@@ -60,7 +60,9 @@ impl<'f> LtmPolicy<'f> {
             past: None,
             record: false,
             instruction: None,
-            shadow: factory.oracle.then(|| ltm_sim::Expert::new(task)),
+            shadow: factory.oracle.then(|| {
+                if factory.oracle_teacher { ltm_sim::Expert::teacher(task) } else { ltm_sim::Expert::new(task) }
+            }),
             expert_to: None,
             forecasts: vec![],
             trace: vec![],

@@ -39,6 +39,12 @@ pub const POOL_MAX: usize = 64;
 /// Most sentence embeddings a factory keeps.
 pub const TEXT_CACHE: usize = 64;
 
+/// `--model oracle-teacher`: the oracle with [`ltm_sim::Expert::teacher`] as its shadow, the
+/// expert whose look-ahead labels the DAgger rounds (on the expert's own states the two agree;
+/// off them the teacher re-approaches a handle the hand slipped off and descends beside an arc
+/// instead of rising first).
+pub const ORACLE_TEACHER: &str = "oracle-teacher";
+
 /// What runs as System 2.
 #[derive(Debug)]
 pub enum System2Choice {
@@ -46,9 +52,9 @@ pub enum System2Choice {
     Unet(Box<System2<'static, TractUnet>>),
     /// Zero motion (`sys1-only`).
     Zero(ZeroForecast),
-    /// `--model oracle`: the simulator's exact motion of what the scripted expert would do
-    /// over the next k steps, written in by the policy before each forecast step (an upper
-    /// bound for System 1, not a deployable System 2).
+    /// `--model oracle` / `oracle-teacher`: the simulator's exact motion of what the scripted
+    /// expert (or its DAgger teacher) would do over the next k steps, written in by the policy
+    /// before each forecast step (an upper bound for System 1, not a deployable System 2).
     Oracle(ImageShape, Vec<f16>),
 }
 
@@ -184,6 +190,8 @@ pub type Ctl = Controller<'static, AnyForecaster, AnyMapper>;
 pub struct Factory {
     pub(super) variant: Variant,
     pub(super) oracle: bool,
+    /// `--model oracle-teacher`: the oracle's shadow is [`ltm_sim::Expert::teacher`].
+    pub(super) oracle_teacher: bool,
     pub(super) args: LtmArgs,
     pub(super) shape: ImageShape,
     unet: Option<ModelEntry>,
@@ -212,7 +220,8 @@ impl Factory {
         let shape = ImageShape { height: size, width: size };
         let m = &args.model;
         let manifest = Manifest::read(&m.models)?;
-        let oracle = m.model == "oracle" && variant != Variant::Sys1Only;
+        let oracle_teacher = m.model == ORACLE_TEACHER && variant != Variant::Sys1Only;
+        let oracle = (m.model == "oracle" || oracle_teacher) && variant != Variant::Sys1Only;
         let unet = match variant {
             Variant::Sys1Only => None,
             _ if oracle => None,
@@ -233,6 +242,7 @@ impl Factory {
         Ok(Factory {
             variant,
             oracle,
+            oracle_teacher,
             args: args.clone(),
             shape,
             unet,
@@ -265,6 +275,16 @@ impl Factory {
         self.oracle
     }
 
+    /// Whether the oracle's shadow expert is the DAgger teacher (`--model oracle-teacher`).
+    pub fn is_oracle_teacher(&self) -> bool {
+        self.oracle_teacher
+    }
+
+    /// The oracle's name as `--model` spells it.
+    fn oracle_name(&self) -> &'static str {
+        if self.oracle_teacher { ORACLE_TEACHER } else { "oracle" }
+    }
+
     /// The manifest entries of the networks in use (System 2, System 1).
     pub fn models(&self) -> (Option<&ModelEntry>, Option<&ModelEntry>) {
         (self.unet.as_ref(), self.vit.as_ref())
@@ -291,7 +311,7 @@ impl Factory {
         let m = |e: &Option<ModelEntry>| e.as_ref().map_or("none".to_owned(), |e| format!("{} {}", e.file, e.sha256));
         format!(
             "system2 {}; system1 {}; steps {} offset {}; prev {:?}; k {}",
-            if self.oracle { "oracle".to_owned() } else { m(&self.unet) },
+            if self.oracle { self.oracle_name().to_owned() } else { m(&self.unet) },
             m(&self.vit),
             self.schedule.steps,
             self.schedule.steps_offset,
@@ -306,6 +326,9 @@ impl Factory {
         let u = match (&self.unet, self.oracle) {
             (Some(u), _) if steps_offset == 0 => format!("{} ({steps} DDIM steps)", u.file),
             (Some(u), _) => format!("{} ({steps} DDIM steps, offset {steps_offset})", u.file),
+            (None, true) if self.oracle_teacher => {
+                "oracle-teacher (exact motion of the scripted expert's DAgger teacher's next k steps)".into()
+            }
             (None, true) => "oracle (exact motion of the scripted expert's next k steps)".into(),
             (None, false) => "none".into(),
         };

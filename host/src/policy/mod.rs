@@ -124,8 +124,9 @@ impl PrevMotionSource {
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {
     /// System-2 model: a `variant` from the manifest (motion: the fast U-Net, one call;
-    /// motion-quant, teacher, student, student-quant), or `oracle` (the simulator's exact motion
-    /// of the expert's next k steps: System 1's ceiling).
+    /// motion-quant, teacher, student, student-quant), `oracle` (the simulator's exact motion
+    /// of the expert's next k steps: System 1's ceiling) or `oracle-teacher` (the same of the
+    /// DAgger teacher, which recovers from states the expert never visits).
     #[arg(long, default_value = "motion")]
     pub model: String,
     /// System-1 ViT-T (ltm-s, sys1-only): a `variant` from the manifest (vit: fp32 weights;
