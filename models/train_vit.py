@@ -24,6 +24,9 @@ their pairs: [forecast made at x_i, x_i, the recorded frame], the loop's input a
 `--relabelled-j0` draws the pairs of relabelled (DAgger) episodes at j = 0 only: there the motion
 starts at the state the label is from, while at j > 0 the acting policy may have left that motion's
 path in between (the expert's own pairs never do).
+`--fine-weight W` weighs the pairs whose true translation is shorter than 0.5 (the hand near a
+target, where the expert slows down and gates at 1 cm) W times the others in the translation loss;
+the log's `val_fine_*` numbers are those pairs' translation MSE and predicted / true length.
 `--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
 zero in every input, as `host eval --policy sys1-only` feeds them.
 Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
@@ -139,9 +142,18 @@ class FramePool:
         return torch.from_numpy(np.stack(obs)), torch.from_numpy(np.stack(act).astype(np.float32))
 
 
-def losses(raw, act, huber):
-    """(translation Huber, grip BCE) of pre-activations `raw` [n, 4] against actions [n, 4]."""
-    trans = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), act[:, :3], delta=huber)
+# A true translation shorter than this (action units, 1 = 1 cm a step) is "fine": the expert slows
+# down as it nears a target (proportional control), and its gates (1 cm) are there.
+FINE_BELOW = 0.5
+
+
+def losses(raw, act, huber, fine_weight=1.0):
+    """(translation Huber, grip BCE) of pre-activations `raw` [n, 4] against actions [n, 4]; pairs
+    whose true translation is shorter than `FINE_BELOW` (the hand near a target, where the expert
+    slows down) weigh `fine_weight` times the others in the translation term."""
+    per = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), act[:, :3], delta=huber, reduction="none").mean(1)
+    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
+    trans = (w * per).sum() / w.sum()
     grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], (act[:, 3] > 0).float())
     return trans, grip
 
@@ -169,11 +181,18 @@ def median_angle(p, t):
 
 def action_metrics(out, act):
     """Numbers of exported-form outputs `out` [n, 4] (in [-1, 1]) against actions [n, 4]: the
-    translation MSE, its median angle, grip accuracy, the action MSE."""
+    translation MSE, its median angle, grip accuracy, the action MSE; and over the pairs whose true
+    translation is shorter than `FINE_BELOW`, the translation MSE and mean predicted / true length
+    (a model that cannot tell it is near its target overshoots there: ratio > 1)."""
     p, t = out[:, :3], act[:, :3]
+    fine = t.norm(dim=1) < FINE_BELOW
+    pf, tf = p[fine], t[fine]
     return {"val_trans_mse": float(((p - t) ** 2).mean()), "val_angle_median_deg": median_angle(p, t),
             "val_grip_acc": float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()),
-            "val_mse": float(((out - act) ** 2).mean())}
+            "val_mse": float(((out - act) ** 2).mean()),
+            "val_fine_trans_mse": float(((pf - tf) ** 2).mean()) if len(tf) else float("nan"),
+            "val_fine_len_ratio": float(pf.norm(dim=1).mean() / tf.norm(dim=1).mean().clamp_min(1e-6))
+            if len(tf) else float("nan")}
 
 
 def main():
@@ -194,6 +213,9 @@ def main():
     ap.add_argument("--cooldown", type=float, default=0.1, help="fraction of --iters of cosine decay at the end")
     ap.add_argument("--ema", type=float, default=0.999)
     ap.add_argument("--huber", type=float, default=0.1, help="Huber delta of the translation loss (action units)")
+    ap.add_argument("--fine-weight", type=float, default=1.0,
+                    help="weight of the pairs whose true translation is shorter than FINE_BELOW (0.5) in the "
+                         "translation loss, against 1 for the others")
     ap.add_argument("--grip-weight", type=float, default=0.5, help="weight of the grip BCE against the translation loss")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--ckpt-minutes", type=float, default=10.0)
@@ -278,7 +300,7 @@ def main():
         obs, act = pool.batch(a.batch, rng)
         if a.no_motion:
             obs[:, :2] = 0
-        trans, grip = losses(model.raw(obs), act, a.huber)
+        trans, grip = losses(model.raw(obs), act, a.huber, a.fine_weight)
         loss = trans + a.grip_weight * grip
         opt.zero_grad(set_to_none=True)
         loss.backward()
