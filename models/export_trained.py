@@ -302,7 +302,7 @@ def quant_of(a, out):
 def empty_roots_note(shards):
     """`train_vit.py --shards` roots (relative to models/, where it runs) that hold no shard here: a run
     lists rounds it has not recorded yet, and a card should not read as if it trained on them."""
-    roots = [r.rsplit(":", 1)[0] if r.rsplit(":", 1)[-1].isdigit() else r for r in shards.split(",")]
+    roots = [r.partition(":")[0] for r in shards.split(",") if r]
     empty = [r for r in roots if not any((pathlib.Path(__file__).parent / r).glob("shard_*"))]
     return f" ({', '.join(f'`{r}`' for r in empty)} empty when exported)" if empty else ""
 

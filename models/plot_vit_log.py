@@ -28,6 +28,10 @@ def main():
     ax[0, 0].legend()
     ax[0, 1].plot([r["iter"] for r in va], [r["val_mse"] for r in va], marker="o", label="action MSE")
     ax[0, 1].plot([r["iter"] for r in va], [r["val_trans_mse"] for r in va], marker="o", label="translation MSE")
+    fine = [r for r in va if "val_fine_trans_mse" in r]
+    if fine:  # logs from session 26 on: the pairs whose true translation is under 0.5 (near a target)
+        ax[0, 1].plot([r["iter"] for r in fine], [r["val_fine_trans_mse"] for r in fine], marker="^",
+                      label="translation MSE, true |t| < 0.5")
     ax[0, 1].set(title="held-out action error (EMA weights)", xlabel="iteration")
     ax[0, 1].legend()
     ax[1, 0].plot([r["iter"] for r in va], [r["val_angle_median_deg"] for r in va], marker="o", color="C2",
