@@ -40,7 +40,8 @@ FULL = 0
 
 H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
-S1 = "ViT-T (session 24's + DAgger round 10 at j = 0, session 25)"
+S1 = "ViT-T (session 25's + DAgger rounds 13–16 at j = 0, near-target pairs ×4, session 26)"
+S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
@@ -56,6 +57,8 @@ ROWS = [
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
@@ -70,6 +73,8 @@ ROWS = [
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-s25", "LTM-S, oracle motion, session 25's ViT-T", "exact motion of the expert's next k steps",
+     S1_S25, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s24", "LTM-S, oracle motion, session 24's ViT-T", "exact motion of the expert's next k steps",
      S1_S24, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s18", "LTM-S, oracle motion, session 18's ViT-T", "exact motion of the expert's next k steps",
@@ -255,7 +260,11 @@ def summary(rows):
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
             gain("motion − student"))
-    compare("ltm-s_oracle", "ltm-s_oracle_vit-s24", "the ViT-T of session 25 against session 24's "
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
+            "(LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_motion", "ltm-s_motion_vit-s25", "the ViT-T of session 26 against session 25's "
+            "(LTM-S, fast System 2)", gain("new − previous"))
+    compare("ltm-s_oracle_vit-s25", "ltm-s_oracle_vit-s24", "the ViT-T of session 25 against session 24's "
             "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_oracle_vit-s24", "ltm-s_oracle_vit-s18", "the ViT-T of session 24 against session 18's "
             "(LTM-S, oracle motion)", gain("new − previous"))
