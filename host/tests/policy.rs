@@ -8,12 +8,18 @@ fn args(steps: usize, prev_flow: PrevMotionSource) -> LtmArgs {
     LtmArgs { model: ModelArgs { steps: Some(steps), ..ModelArgs::new("teacher") }, prev_flow, k: 5, model_threads: 1 }
 }
 
+/// A fresh episode of `task` at `seed`, a 64-px renderer of it and its `corner_right` camera.
+fn scene(task: Task, seed: u64) -> (Env, Renderer, usize) {
+    let env = Env::new(task, seed).unwrap();
+    let r = Renderer::new(env.model(), 64, 64).unwrap();
+    let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    (env, r, cam)
+}
+
 /// The first `n` actions of an episode under `variant`, and the System-2 call count.
 fn actions(variant: Variant, a: &LtmArgs, task: Task, seed: u64, n: usize) -> (Vec<[f32; 4]>, usize) {
     let factory = Factory::new(variant, a, 64).unwrap();
-    let mut env = Env::new(task, seed).unwrap();
-    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
-    let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let (mut env, mut r, cam) = scene(task, seed);
     let mut p = factory.policy(task, "corner_right", seed).unwrap();
     let mut out = vec![];
     for _ in 0..n {
@@ -147,9 +153,7 @@ fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
     let a = args(2, PrevMotionSource::Core);
     let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
     let (task, seed) = (Task::PickRed, 4);
-    let mut env = Env::new(task, seed).unwrap();
-    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
-    let cam = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let (mut env, mut r, cam) = scene(task, seed);
     let mut p = factory.policy(task, "corner_right", seed).unwrap();
     p.record_forecasts();
     for _ in 0..16 {
@@ -194,9 +198,7 @@ fn seen_motion_is_the_look_ahead_of(model: &str, shadow_of: fn(Task) -> ltm_sim:
     let a = LtmArgs { model: ModelArgs::new(model), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
     let (task, seed) = (Task::DrawerOpen, 3);
-    let mut env = Env::new(task, seed).unwrap();
-    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
-    let id = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let (mut env, mut r, id) = scene(task, seed);
     let mut p = factory.policy(task, "corner_right", seed).unwrap();
     assert!(p.seen_motion().is_none(), "nothing is seen before the first step");
     let mut shadow = shadow_of(task);
@@ -238,9 +240,7 @@ fn oracle_teacher_descends_beside_the_drawer_where_the_expert_would_rise_first()
         LtmArgs { model: ModelArgs::new("oracle-teacher"), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
     let (task, seed) = (Task::DrawerOpen, 3);
-    let mut env = Env::new(task, seed).unwrap();
-    let mut r = Renderer::new(env.model(), 64, 64).unwrap();
-    let id = ltm_sim::render::camera_id(env.model(), "corner_right").unwrap();
+    let (mut env, mut r, id) = scene(task, seed);
     let mut p = factory.policy(task, "corner_right", seed).unwrap();
     let bar = env.geom_pos("drawer_handle").unwrap();
     let low = [bar[0] + 0.02, bar[1], 0.10];

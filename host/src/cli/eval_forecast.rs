@@ -41,7 +41,9 @@ use ltm_sim::render::{camera_id, camera_of};
 use ltm_sim::{ALL_TASKS, Camera, Env, Task, npy};
 use serde::Serialize;
 
-use crate::policy::{AnyForecaster, Factory, LtmArgs, ModelArgs, PrevMotionSource, System2Choice, Variant};
+use crate::policy::{
+    AnyForecaster, Factory, LtmArgs, ModelArgs, OracleShadow, PrevMotionSource, System2Choice, Variant,
+};
 
 /// Format tag of the JSON report.
 pub const REPORT_FORMAT: &str = "ltm-eval-forecast/1";
@@ -488,7 +490,7 @@ pub fn evaluate(a: &Args, progress: bool) -> Result<Report> {
     let index = read_index(&a.data)?;
     let ltm = LtmArgs { model: a.model.clone(), prev_flow: PrevMotionSource::Gt, k: index.k_steps, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &ltm, index.size)?;
-    if factory.is_oracle_teacher() {
+    if factory.oracle() == Some(OracleShadow::Teacher) {
         bail!(
             "--model {}: eval-forecast's oracle is the recorded motion of the expert's own episodes; use --model oracle",
             a.model.model

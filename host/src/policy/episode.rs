@@ -60,9 +60,7 @@ impl<'f> LtmPolicy<'f> {
             past: None,
             record: false,
             instruction: None,
-            shadow: factory.oracle.then(|| {
-                if factory.oracle_teacher { ltm_sim::Expert::teacher(task) } else { ltm_sim::Expert::new(task) }
-            }),
+            shadow: factory.oracle.map(|o| o.expert(task)),
             expert_to: None,
             forecasts: vec![],
             trace: vec![],

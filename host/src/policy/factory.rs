@@ -39,11 +39,53 @@ pub const POOL_MAX: usize = 64;
 /// Most sentence embeddings a factory keeps.
 pub const TEXT_CACHE: usize = 64;
 
-/// `--model oracle-teacher`: the oracle with [`ltm_sim::Expert::teacher`] as its shadow, the
-/// expert whose look-ahead labels the DAgger rounds (on the expert's own states the two agree;
-/// off them the teacher re-approaches a handle the hand slipped off and descends beside an arc
-/// instead of rising first).
-pub const ORACLE_TEACHER: &str = "oracle-teacher";
+/// Whose look-ahead the oracle forecasts (`--model oracle` or `oracle-teacher`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OracleShadow {
+    /// `oracle`: the scripted expert ([`ltm_sim::Expert::new`]).
+    Expert,
+    /// `oracle-teacher`: its DAgger teacher ([`ltm_sim::Expert::teacher`]), the expert whose
+    /// look-ahead labels the DAgger rounds (on the expert's own states the two agree; off them
+    /// the teacher re-approaches a handle the hand slipped off and descends beside an arc
+    /// instead of rising first).
+    Teacher,
+}
+
+impl OracleShadow {
+    /// The oracle `--model` names, if `model` is one.
+    fn parse(model: &str) -> Option<Self> {
+        match model {
+            "oracle" => Some(OracleShadow::Expert),
+            "oracle-teacher" => Some(OracleShadow::Teacher),
+            _ => None,
+        }
+    }
+
+    /// The name as `--model` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            OracleShadow::Expert => "oracle",
+            OracleShadow::Teacher => "oracle-teacher",
+        }
+    }
+
+    /// A fresh shadow expert for `task`.
+    pub fn expert(self, task: ltm_sim::Task) -> ltm_sim::Expert {
+        match self {
+            OracleShadow::Expert => ltm_sim::Expert::new(task),
+            OracleShadow::Teacher => ltm_sim::Expert::teacher(task),
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            OracleShadow::Expert => "oracle (exact motion of the scripted expert's next k steps)",
+            OracleShadow::Teacher => {
+                "oracle-teacher (exact motion of the scripted expert's DAgger teacher's next k steps)"
+            }
+        }
+    }
+}
 
 /// What runs as System 2.
 #[derive(Debug)]
@@ -189,9 +231,8 @@ pub type Ctl = Controller<'static, AnyForecaster, AnyMapper>;
 #[derive(Debug)]
 pub struct Factory {
     pub(super) variant: Variant,
-    pub(super) oracle: bool,
-    /// `--model oracle-teacher`: the oracle's shadow is [`ltm_sim::Expert::teacher`].
-    pub(super) oracle_teacher: bool,
+    /// System 2 is the simulator's oracle, following this expert.
+    pub(super) oracle: Option<OracleShadow>,
     pub(super) args: LtmArgs,
     pub(super) shape: ImageShape,
     unet: Option<ModelEntry>,
@@ -220,11 +261,10 @@ impl Factory {
         let shape = ImageShape { height: size, width: size };
         let m = &args.model;
         let manifest = Manifest::read(&m.models)?;
-        let oracle_teacher = m.model == ORACLE_TEACHER && variant != Variant::Sys1Only;
-        let oracle = (m.model == "oracle" || oracle_teacher) && variant != Variant::Sys1Only;
+        let oracle = OracleShadow::parse(&m.model).filter(|_| variant != Variant::Sys1Only);
         let unet = match variant {
             Variant::Sys1Only => None,
-            _ if oracle => None,
+            _ if oracle.is_some() => None,
             _ => Some(manifest.system2(&m.model, size)?),
         };
         let vit = match variant {
@@ -242,7 +282,6 @@ impl Factory {
         Ok(Factory {
             variant,
             oracle,
-            oracle_teacher,
             args: args.clone(),
             shape,
             unet,
@@ -272,17 +311,12 @@ impl Factory {
 
     /// Whether System 2 is the simulator's oracle (needs the simulator).
     pub fn is_oracle(&self) -> bool {
+        self.oracle.is_some()
+    }
+
+    /// Whose look-ahead the oracle forecasts, when System 2 is the oracle.
+    pub fn oracle(&self) -> Option<OracleShadow> {
         self.oracle
-    }
-
-    /// Whether the oracle's shadow expert is the DAgger teacher (`--model oracle-teacher`).
-    pub fn is_oracle_teacher(&self) -> bool {
-        self.oracle_teacher
-    }
-
-    /// The oracle's name as `--model` spells it.
-    fn oracle_name(&self) -> &'static str {
-        if self.oracle_teacher { ORACLE_TEACHER } else { "oracle" }
     }
 
     /// The manifest entries of the networks in use (System 2, System 1).
@@ -311,7 +345,7 @@ impl Factory {
         let m = |e: &Option<ModelEntry>| e.as_ref().map_or("none".to_owned(), |e| format!("{} {}", e.file, e.sha256));
         format!(
             "system2 {}; system1 {}; steps {} offset {}; prev {:?}; k {}",
-            if self.oracle { self.oracle_name().to_owned() } else { m(&self.unet) },
+            self.oracle.map_or_else(|| m(&self.unet), |o| o.name().to_owned()),
             m(&self.vit),
             self.schedule.steps,
             self.schedule.steps_offset,
@@ -326,11 +360,8 @@ impl Factory {
         let u = match (&self.unet, self.oracle) {
             (Some(u), _) if steps_offset == 0 => format!("{} ({steps} DDIM steps)", u.file),
             (Some(u), _) => format!("{} ({steps} DDIM steps, offset {steps_offset})", u.file),
-            (None, true) if self.oracle_teacher => {
-                "oracle-teacher (exact motion of the scripted expert's DAgger teacher's next k steps)".into()
-            }
-            (None, true) => "oracle (exact motion of the scripted expert's next k steps)".into(),
-            (None, false) => "none".into(),
+            (None, Some(o)) => o.describe().into(),
+            (None, None) => "none".into(),
         };
         let v = match self.variant {
             Variant::LtmH => "LTM-H (depth + segmentation)".into(),
@@ -399,7 +430,7 @@ impl Factory {
                 let ddim = u.ddim(self.schedule.steps, self.schedule.steps_offset)?;
                 System2Choice::Unet(Box::new(System2::new(net, ddim, System2Buffers::owned(shape))?))
             }
-            None if self.oracle => System2Choice::Oracle(shape, vec![]),
+            None if self.oracle.is_some() => System2Choice::Oracle(shape, vec![]),
             None => System2Choice::Zero(ZeroForecast(shape)),
         };
         Ok(AnyForecaster { kind, last_ms: None })

@@ -13,7 +13,7 @@ pub mod factory;
 pub mod trace;
 
 pub use episode::LtmPolicy;
-pub use factory::{AnyForecaster, AnyMapper, Ctl, Factory, System1Choice, System2Choice};
+pub use factory::{AnyForecaster, AnyMapper, Ctl, Factory, OracleShadow, System1Choice, System2Choice};
 pub use ltm_models::default_models_dir;
 
 use std::path::PathBuf;
