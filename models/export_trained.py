@@ -302,8 +302,7 @@ def quant_of(a, out):
 def empty_roots_note(shards):
     """`train_vit.py --shards` roots (relative to models/, where it runs) that hold no shard here: a run
     lists rounds it has not recorded yet, and a card should not read as if it trained on them."""
-    roots = [r.partition(":")[0] for r in shards.split(",") if r]
-    empty = [r for r in roots if not any((pathlib.Path(__file__).parent / r).glob("shard_*"))]
+    empty = [r for r, _ in T.shard_roots(shards) if not any((pathlib.Path(__file__).parent / r).glob("shard_*"))]
     return f" ({', '.join(f'`{r}`' for r in empty)} empty when exported)" if empty else ""
 
 
