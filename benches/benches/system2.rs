@@ -86,14 +86,26 @@ fn system2_forecast_64(c: &mut Criterion) {
 /// The ViT-T in its two shipped forms: fp32 weights and int8 weights (f32 compute: tract folds
 /// the dequantisation at load), each on one and on two threads (tract's multithreaded matrix
 /// products, ltm-core's `tract-threads` feature). The one-thread ids are the ones earlier
-/// sessions measured (`tract_f32`, `tract_int8w`).
+/// sessions measured (`tract_f32`, `tract_int8w`). The narrower ViT-T (`small_*`: width 128, 4
+/// layers, manifest variant `vit-small`) is timed too where its file is in `models/trained`
+/// (it is optional: a run without it says so and goes on).
 fn vit_t_action_64(c: &mut Criterion) {
     let shape = PROFILE_64;
     let obs = vec![f16::from_f32(0.1); config::vit_input_len(shape)];
     let mut a = [0.0f32; ACTION_DIM];
     let mut g = c.benchmark_group("vit_t_action_64");
     g.throughput(Throughput::Elements(1));
-    for (label, file) in [("tract_f32", "system1_vit64.onnx"), ("tract_int8w", "system1_vit64_int8w.onnx")] {
+    let files = [
+        ("tract_f32", "system1_vit64.onnx", true),
+        ("tract_int8w", "system1_vit64_int8w.onnx", true),
+        ("small_tract_f32", "system1_vit64_small.onnx", false),
+        ("small_tract_int8w", "system1_vit64_small_int8w.onnx", false),
+    ];
+    for (label, file, required) in files {
+        if !required && !repo().join("models/trained").join(file).exists() {
+            eprintln!("vit_t_action_64/{label}: no models/trained/{file}, not timed");
+            continue;
+        }
         for threads in [1usize, 2] {
             let opts = RunnerOptions { threads };
             let mut vit = match TractVit::load_with(repo().join("models/trained").join(file), shape, &opts) {
