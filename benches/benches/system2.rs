@@ -102,13 +102,14 @@ fn vit_t_action_64(c: &mut Criterion) {
         ("small_tract_int8w", "system1_vit64_small_int8w.onnx", false),
     ];
     for (label, file, required) in files {
-        if !required && !repo().join("models/trained").join(file).exists() {
+        let path = repo().join("models/trained").join(file);
+        if !required && !path.exists() {
             eprintln!("vit_t_action_64/{label}: no models/trained/{file}, not timed");
             continue;
         }
         for threads in [1usize, 2] {
             let opts = RunnerOptions { threads };
-            let mut vit = match TractVit::load_with(repo().join("models/trained").join(file), shape, &opts) {
+            let mut vit = match TractVit::load_with(&path, shape, &opts) {
                 Ok(v) => v,
                 Err(e) => panic!("{file}: {e}"),
             };
