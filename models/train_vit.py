@@ -27,6 +27,10 @@ path in between (the expert's own pairs never do).
 `--fine-weight W` weighs the pairs whose true translation is shorter than 0.5 (the hand near a
 target, where the expert slows down and gates at 1 cm) W times the others in the translation loss;
 the log's `val_fine_*` numbers are those pairs' translation MSE and predicted / true length.
+`--distil CKPT` adds a second target, a trained ViT-T's own output on the same inputs (its EMA weights,
+any shape): the Huber loss of the translations and the BCE of the grip against its grip probability,
+weighed `--distil-weight` against the labels' loss (a narrower model learning from a wider one, whose
+outputs are smoother in the state than the expert's gated actions); the log's `distil` is that loss.
 `--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
 zero in every input, as `host eval --policy sys1-only` feeds them.
 Checkpoints atomically every `--ckpt-minutes` (out/ckpt.pt) and exits cleanly after
@@ -147,6 +151,28 @@ class FramePool:
 FINE_BELOW = 0.5
 
 
+def distil_loss(raw, teacher_raw, huber):
+    """Translation Huber and grip BCE of pre-activations `raw` [n, 4] against a teacher's
+    pre-activations [n, 4] on the same inputs (its translation after the tanh, its grip probability)."""
+    trans = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), delta=huber)
+    grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], torch.sigmoid(teacher_raw[:, 3]))
+    return trans, grip
+
+
+def load_teacher(path):
+    """The EMA weights of a `train_vit.py` checkpoint as a frozen ViT-T in eval mode."""
+    ck = torch.load(path, map_location="cpu")
+    cfg = {k: v for k, v in ck.get("config", {}).items() if k != "arch"}
+    if not cfg.get("grip_logit"):
+        raise SystemExit(f"{path}: --distil needs a ViT-T with a grip logit (config {cfg})")
+    t = N.make_vit(cfg)
+    t.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
+    t.eval()
+    for p in t.parameters():
+        p.requires_grad_(False)
+    return t, cfg
+
+
 def losses(raw, act, huber, fine_weight=1.0):
     """(translation Huber, grip BCE) of pre-activations `raw` [n, 4] against actions [n, 4]; pairs
     whose true translation is shorter than `FINE_BELOW` (the hand near a target, where the expert
@@ -233,6 +259,9 @@ def main():
     ap.add_argument("--seen-prob", type=float, default=0.0,
                     help="in shards that kept what System 1 saw (a DAgger recording of a policy with a System 2), "
                          "the share of pairs whose motion is that forecast instead of the expert's exact motion")
+    ap.add_argument("--distil", default=None,
+                    help="a train_vit.py checkpoint whose outputs on the same inputs are a second target")
+    ap.add_argument("--distil-weight", type=float, default=1.0, help="weight of the --distil loss against the labels'")
     a = ap.parse_args()
     if not 0.0 <= a.seen_prob <= 1.0:
         raise SystemExit(f"--seen-prob must be in [0, 1], got {a.seen_prob}")
@@ -274,6 +303,12 @@ def main():
     elif start:
         warm_from = start  # resumed without optimiser state: warm up again
     print(f"model: {N.n_params(model):,} params, {config}", flush=True)
+    teacher = None
+    if a.distil:
+        teacher, tcfg = load_teacher(a.distil)
+        if tcfg["image"] != config["image"]:
+            raise SystemExit(f"{a.distil}: a teacher of {tcfg['image']} px, the shards are {config['image']} px")
+        print(f"distil: {a.distil}, {N.n_params(teacher):,} params, {tcfg}, weight {a.distil_weight}", flush=True)
 
     vo, va = val_pool.batch(a.val, np.random.default_rng(12345))
     if a.no_motion:
@@ -300,8 +335,15 @@ def main():
         obs, act = pool.batch(a.batch, rng)
         if a.no_motion:
             obs[:, :2] = 0
-        trans, grip = losses(model.raw(obs), act, a.huber, a.fine_weight)
+        raw = model.raw(obs)
+        trans, grip = losses(raw, act, a.huber, a.fine_weight)
         loss = trans + a.grip_weight * grip
+        if teacher is not None:
+            with torch.no_grad():
+                t_raw = teacher.raw(obs)
+            d_trans, d_grip = distil_loss(raw, t_raw, a.huber)
+            d = d_trans + a.grip_weight * d_grip
+            loss = loss + a.distil_weight * d
         opt.zero_grad(set_to_none=True)
         loss.backward()
         gn = torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -311,8 +353,12 @@ def main():
         if it % 50 == 0:
             rate = seen / max(1e-9, time.time() - t_rate)
             seen, t_rate = 0, time.time()
-            log.append({"iter": it, "trans": trans.item(), "grip": grip.item(), "lr": lr, "samples_per_s": rate})
-            print(f"it {it} trans {trans.item():.4f} grip {grip.item():.4f} gnorm {float(gn):.2f} lr {lr:.2e} "
+            rec = {"iter": it, "trans": trans.item(), "grip": grip.item(), "lr": lr, "samples_per_s": rate}
+            if teacher is not None:
+                rec["distil"] = d.item()
+            log.append(rec)
+            dist = f" distil {d.item():.4f}" if teacher is not None else ""
+            print(f"it {it} trans {trans.item():.4f} grip {grip.item():.4f}{dist} gnorm {float(gn):.2f} lr {lr:.2e} "
                   f"{rate:.1f} samples/s", flush=True)
         if (it + 1) % a.rescan_every == 0 and pool.rescan():
             print(f"train: {pool.describe()}", flush=True)
