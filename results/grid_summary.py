@@ -45,6 +45,8 @@ S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
+S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 27's from scratch, distilled from "
+            "session 26's, session 28)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
@@ -58,6 +60,8 @@ ROWS = [
     ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-small", "LTM-S, fast System 2, the narrower ViT-T", "motion, as `ltm-h_motion`", S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
@@ -73,6 +77,8 @@ ROWS = [
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-small", "LTM-S, oracle motion, the narrower ViT-T", "exact motion of the expert's next k steps",
+     S1_SMALL, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s25", "LTM-S, oracle motion, session 25's ViT-T", "exact motion of the expert's next k steps",
      S1_S25, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s24", "LTM-S, oracle motion, session 24's ViT-T", "exact motion of the expert's next k steps",
@@ -260,6 +266,10 @@ def summary(rows):
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
             gain("motion − student"))
+    compare("ltm-s_oracle_vit-small", "ltm-s_oracle", "the narrower ViT-T (3 ms) against the shipped one "
+            "(LTM-S, oracle motion)", gain("narrower − shipped"))
+    compare("ltm-s_motion_vit-small", "ltm-s_motion", "the narrower ViT-T (3 ms) against the shipped one "
+            "(LTM-S, fast System 2)", gain("narrower − shipped"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
             "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_motion", "ltm-s_motion_vit-s25", "the ViT-T of session 26 against session 25's "
