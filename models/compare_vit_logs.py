@@ -9,13 +9,13 @@ and median angle against those minutes.
 Run:  models/.venv/bin/python models/compare_vit_logs.py A_log.json B_log.json --since 19500 [--out ab.png]
 """
 import argparse
-import json
+
+from plot_motion_log import load
 
 
 def checkpoints(path):
-    log = json.load(open(path))
-    log = log["log"] if isinstance(log, dict) else log
-    return [r for r in log if "val_mse" in r]
+    """The held-out records of a log (log.json, or a checkpoint's `log`)."""
+    return [r for r in load(path) if "val_mse" in r]
 
 
 def main():

@@ -309,7 +309,7 @@ def empty_roots_note(shards):
 def export_vit(a, out, rng, s, ck):
     """A `train_vit.py` checkpoint: its EMA weights, its architecture, its own card."""
     vit = N.make_vit(ck["config"], s)
-    vit.load_state_dict({k: v.float() for k, v in ck["ema"].items()})
+    vit.load_state_dict(T.ema_weights(ck))
     name, p, f = export_vit_files(vit, a, out, rng, s)
     c, ta = ck["config"], ck["args"]
     val = [r for r in ck["log"] if "val_mse" in r]

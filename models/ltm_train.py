@@ -55,6 +55,11 @@ def float_weights(ck):
     return {k: v.float() for k, v in ck["model"].items()}
 
 
+def ema_weights(ck):
+    """A checkpoint's EMA weights as f32 (its model weights where it kept no EMA, e.g. a resume file)."""
+    return {k: v.float() for k, v in ck.get("ema", ck["model"]).items()}
+
+
 def save_checkpoint(out, ck, log):
     """Writes out/ckpt.pt atomically (a crash never leaves a half-written checkpoint) and
     out/log.json."""

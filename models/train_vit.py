@@ -162,15 +162,14 @@ def distil_loss(raw, teacher_raw, huber):
 def load_teacher(path):
     """The EMA weights of a `train_vit.py` checkpoint as a frozen ViT-T in eval mode."""
     ck = torch.load(path, map_location="cpu")
-    cfg = {k: v for k, v in ck.get("config", {}).items() if k != "arch"}
-    if not cfg.get("grip_logit"):
-        raise SystemExit(f"{path}: --distil needs a ViT-T with a grip logit (config {cfg})")
-    t = N.make_vit(cfg)
-    t.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
+    t = N.make_vit(ck.get("config"))
+    if not t.config.get("grip_logit"):
+        raise SystemExit(f"{path}: --distil needs a ViT-T with a grip logit (config {t.config})")
+    t.load_state_dict(T.ema_weights(ck))
     t.eval()
     for p in t.parameters():
         p.requires_grad_(False)
-    return t, cfg
+    return t
 
 
 def losses(raw, act, huber, fine_weight=1.0):
@@ -287,7 +286,7 @@ def main():
         if ck.get("config", {}) and {k: v for k, v in ck["config"].items() if k != "arch"} != config:
             raise SystemExit(f"{a.resume or a.init}: a ViT-T of {ck['config']}, asked for {config}")
         model.load_state_dict(T.float_weights(ck))
-        ema.load_state_dict({k: v.float() for k, v in ck.get("ema", ck["model"]).items()})
+        ema.load_state_dict(T.ema_weights(ck))
         if a.resume:
             if ck.get("args", {}).get("no_motion", False) != a.no_motion:
                 raise SystemExit(f"{a.resume}: trained with no_motion={ck['args'].get('no_motion', False)}, "
@@ -305,10 +304,11 @@ def main():
     print(f"model: {N.n_params(model):,} params, {config}", flush=True)
     teacher = None
     if a.distil:
-        teacher, tcfg = load_teacher(a.distil)
-        if tcfg["image"] != config["image"]:
-            raise SystemExit(f"{a.distil}: a teacher of {tcfg['image']} px, the shards are {config['image']} px")
-        print(f"distil: {a.distil}, {N.n_params(teacher):,} params, {tcfg}, weight {a.distil_weight}", flush=True)
+        teacher = load_teacher(a.distil)
+        if teacher.config["image"] != config["image"]:
+            raise SystemExit(f"{a.distil}: a teacher of {teacher.config['image']} px, the shards are {config['image']} px")
+        print(f"distil: {a.distil}, {N.n_params(teacher):,} params, {teacher.config}, weight {a.distil_weight}",
+              flush=True)
 
     vo, va = val_pool.batch(a.val, np.random.default_rng(12345))
     if a.no_motion:
