@@ -29,7 +29,7 @@ target, where the expert slows down and gates at 1 cm) W times the others in the
 the log's `val_fine_*` numbers are those pairs' translation MSE and predicted / true length.
 `--distil CKPT` adds a second target, a trained ViT-T's own output on the same inputs (its EMA weights,
 any shape): the Huber loss of the translations and the BCE of the grip against its grip probability,
-weighed `--distil-weight` against the labels' loss (a narrower model learning from a wider one, whose
+weighed `--distil-weight` against the labels' loss, `--fine-weight` applied to it too (a narrower model learning from a wider one, whose
 outputs are smoother in the state than the expert's gated actions); the log's `distil` is that loss.
 `--no-motion` trains the sys1-only baseline (paper: System 1 alone): the motion channels are
 zero in every input, as `host eval --policy sys1-only` feeds them.
@@ -151,10 +151,14 @@ class FramePool:
 FINE_BELOW = 0.5
 
 
-def distil_loss(raw, teacher_raw, huber):
+def distil_loss(raw, teacher_raw, act, huber, fine_weight=1.0):
     """Translation Huber and grip BCE of pre-activations `raw` [n, 4] against a teacher's
-    pre-activations [n, 4] on the same inputs (its translation after the tanh, its grip probability)."""
-    trans = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), delta=huber)
+    pre-activations [n, 4] on the same inputs (its translation after the tanh, its grip probability);
+    the pairs whose true translation (`act`) is short weigh `fine_weight`, as in `losses`."""
+    per = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), delta=huber,
+                                         reduction="none").mean(1)
+    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
+    trans = (w * per).sum() / w.sum()
     grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], torch.sigmoid(teacher_raw[:, 3]))
     return trans, grip
 
@@ -341,7 +345,7 @@ def main():
         if teacher is not None:
             with torch.no_grad():
                 t_raw = teacher.raw(obs)
-            d_trans, d_grip = distil_loss(raw, t_raw, a.huber)
+            d_trans, d_grip = distil_loss(raw, t_raw, act, a.huber, a.fine_weight)
             d = d_trans + a.grip_weight * d_grip
             loss = loss + a.distil_weight * d
         opt.zero_grad(set_to_none=True)
