@@ -151,14 +151,20 @@ class FramePool:
 FINE_BELOW = 0.5
 
 
+def fine_weighted_huber(pred, target, act, huber, fine_weight):
+    """Huber loss of translations `pred` against `target` [n, 3], averaged per pair, the pairs whose
+    true translation (`act` [n, 4]) is shorter than `FINE_BELOW` (the hand near a target, where the
+    expert slows down) weighing `fine_weight` times the others."""
+    per = torch.nn.functional.huber_loss(pred, target, delta=huber, reduction="none").mean(1)
+    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
+    return (w * per).sum() / w.sum()
+
+
 def distil_loss(raw, teacher_raw, act, huber, fine_weight=1.0):
     """Translation Huber and grip BCE of pre-activations `raw` [n, 4] against a teacher's
     pre-activations [n, 4] on the same inputs (its translation after the tanh, its grip probability);
-    the pairs whose true translation (`act`) is short weigh `fine_weight`, as in `losses`."""
-    per = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), delta=huber,
-                                         reduction="none").mean(1)
-    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
-    trans = (w * per).sum() / w.sum()
+    the near-target pairs of the labels `act` weigh `fine_weight`, as in `losses`."""
+    trans = fine_weighted_huber(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), act, huber, fine_weight)
     grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], torch.sigmoid(teacher_raw[:, 3]))
     return trans, grip
 
@@ -180,9 +186,7 @@ def losses(raw, act, huber, fine_weight=1.0):
     """(translation Huber, grip BCE) of pre-activations `raw` [n, 4] against actions [n, 4]; pairs
     whose true translation is shorter than `FINE_BELOW` (the hand near a target, where the expert
     slows down) weigh `fine_weight` times the others in the translation term."""
-    per = torch.nn.functional.huber_loss(torch.tanh(raw[:, :3]), act[:, :3], delta=huber, reduction="none").mean(1)
-    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
-    trans = (w * per).sum() / w.sum()
+    trans = fine_weighted_huber(torch.tanh(raw[:, :3]), act[:, :3], act, huber, fine_weight)
     grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], (act[:, 3] > 0).float())
     return trans, grip
 
