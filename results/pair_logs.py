@@ -7,6 +7,7 @@ Each side may be a comma-separated list of logs, merged (e.g. the two validation
           results/val/ltm-h_motion.jsonl,results/val2/ltm-h_motion.jsonl
 `--by-task` adds one line per task: solved by each of its shared episodes.
 """
+import argparse
 import json
 import pathlib
 import sys
@@ -50,12 +51,12 @@ def log_episodes(path):
 
 
 def main():
-    args = sys.argv[1:]
-    by_task = "--by-task" in args
-    args = [x for x in args if x != "--by-task"]
-    if len(args) != 2:
-        sys.exit("usage: python3 results/pair_logs.py [--by-task] A.jsonl[,A2.jsonl...] B.jsonl[,B2.jsonl...]")
-    a, b = (episodes(p) for p in args)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("a", help="A.jsonl[,A2.jsonl...]")
+    ap.add_argument("b", help="B.jsonl[,B2.jsonl...]")
+    ap.add_argument("--by-task", action="store_true", help="also one line per task")
+    args = ap.parse_args()
+    a, b = episodes(args.a), episodes(args.b)
     both = sorted(a.keys() & b.keys())
     if not both:
         sys.exit("the two logs share no episode")
@@ -63,7 +64,7 @@ def main():
     only_b = sum(b[k] and not a[k] for k in both)
     print(f"{len(both)} shared episodes: A {sum(a[k] for k in both)}, B {sum(b[k] for k in both)}; "
           f"only A {only_a}, only B {only_b}; exact sign test p = {sign_test(only_a, only_b):.2f}")
-    if by_task:
+    if args.by_task:
         for task in sorted({k[0] for k in both}):
             ks = [k for k in both if k[0] == task]
             print(f"  {task}: A {sum(a[k] for k in ks)}, B {sum(b[k] for k in ks)} of {len(ks)}")
