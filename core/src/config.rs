@@ -91,8 +91,12 @@ pub const BETA_END: f32 = 0.02;
 pub const MAX_DDIM_STEPS: usize = 64;
 /// DDIM steps of the System-2 teacher (paper §3 "Inference").
 pub const TEACHER_DDIM_STEPS: usize = 25;
-/// Control steps between System-2 calls (k).
-pub const DEFAULT_REPLAN_EVERY: usize = 10;
+/// Control steps one forecast spans: the k of the training data y(i, i+k), the hand-crafted
+/// mappings' horizon and the span of the simulator's exact (oracle) motion.
+pub const FORECAST_STEPS: usize = 10;
+/// Control steps between System-2 calls (k); fewer than [`FORECAST_STEPS`] replans before the
+/// forecast's end (a receding horizon).
+pub const DEFAULT_REPLAN_EVERY: usize = FORECAST_STEPS;
 
 // The loops slice these buffers as contiguous channel blocks in exactly this order.
 const _: () = assert!(

@@ -58,7 +58,7 @@ use half::f16;
 use heapless::{Deque, Vec as HVec};
 
 use crate::camera::Pinhole;
-use crate::config::{self, DEFAULT_REPLAN_EVERY};
+use crate::config::{self, FORECAST_STEPS};
 use crate::control::{Act, ActionMapper, Observation, Replan};
 use crate::error::{Error, Slot, Stage, check_len};
 use crate::motion;
@@ -141,7 +141,7 @@ impl LtmHConfig {
             camera,
             gripper_ids: HVec::new(),
             static_ids: HVec::new(),
-            horizon: DEFAULT_REPLAN_EVERY,
+            horizon: FORECAST_STEPS,
             action_scale: 0.01,
             sample_stride: 1,
             min_points: 4,

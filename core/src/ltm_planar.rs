@@ -38,7 +38,7 @@ use half::f16;
 use heapless::Vec as HVec;
 
 use crate::camera::Pinhole;
-use crate::config::{self, DEFAULT_REPLAN_EVERY};
+use crate::config::{self, FORECAST_STEPS};
 use crate::control::{Act, ActionMapper, Observation};
 use crate::error::{Error, Slot, Stage, check_len};
 use crate::ltm_h::{History, MAX_STALL_STEPS, Steer};
@@ -130,7 +130,7 @@ impl PlanarConfig {
             min_moving_pixels: 3,
             max_step_m: 0.3,
             lift: Lift::Scale,
-            horizon: DEFAULT_REPLAN_EVERY,
+            horizon: FORECAST_STEPS,
             action_scale: 0.01,
             gain: 1.0,
             converge_m: 0.004,

@@ -1,6 +1,7 @@
 //! The LangToMo policies in the simulator: same seed ⇒ identical episode, and models that do
 //! not match the manifest are refused.
 
+use ltm_core::config::FORECAST_STEPS;
 use ltm_host::policy::{Factory, LtmArgs, ModelArgs, PrevMotionSource, Variant, default_models_dir};
 use ltm_sim::{Env, Policy, Renderer, Task};
 
@@ -192,8 +193,9 @@ fn oracle_teacher_forecasts_the_dagger_teachers_look_ahead_under_its_own_name() 
     assert!(id("oracle-teacher").contains("system2 oracle-teacher;"), "{}", id("oracle-teacher"));
 }
 
-/// With oracle motion the forecast is the shadow expert's look-ahead from the forecast's state,
-/// which a shadow kept here (`shadow_of`) gives independently.
+/// With oracle motion the forecast is the shadow expert's look-ahead from the forecast's state
+/// over the span of a forecast (`FORECAST_STEPS`, also when System 2 is called every k = 5
+/// steps), which a shadow kept here (`shadow_of`) gives independently.
 fn seen_motion_is_the_look_ahead_of(model: &str, shadow_of: fn(Task) -> ltm_sim::Expert) {
     let a = LtmArgs { model: ModelArgs::new(model), prev_flow: PrevMotionSource::Zero, k: 5, model_threads: 1 };
     let factory = Factory::new(Variant::LtmH, &a, 64).unwrap();
@@ -207,7 +209,7 @@ fn seen_motion_is_the_look_ahead_of(model: &str, shadow_of: fn(Task) -> ltm_sim:
     for step in 0..16 {
         let f = r.render(env.data_mut(), id).unwrap();
         let cam = ltm_sim::render::camera_of(env.data(), id, 64, 64).unwrap();
-        let want = ltm_sim::relabel::expert_motion(&env, &shadow, 5, &cam, &f).unwrap().encoded();
+        let want = ltm_sim::relabel::expert_motion(&env, &shadow, FORECAST_STEPS, &cam, &f).unwrap().encoded();
         let act = p.act(&env, Some(&f)).unwrap();
         shadow.act(&env).unwrap();
         env.step(act);
@@ -249,8 +251,8 @@ fn oracle_teacher_descends_beside_the_drawer_where_the_expert_would_rise_first()
     for step in 0..60 {
         let f = r.render(env.data_mut(), id).unwrap();
         let cam = ltm_sim::render::camera_of(env.data(), id, 64, 64).unwrap();
-        let want = ltm_sim::relabel::expert_motion(&env, &teacher, 5, &cam, &f).unwrap().encoded();
-        let other = ltm_sim::relabel::expert_motion(&env, &expert, 5, &cam, &f).unwrap().encoded();
+        let want = ltm_sim::relabel::expert_motion(&env, &teacher, FORECAST_STEPS, &cam, &f).unwrap().encoded();
+        let other = ltm_sim::relabel::expert_motion(&env, &expert, FORECAST_STEPS, &cam, &f).unwrap().encoded();
         p.act(&env, Some(&f)).unwrap(); // the policy's own action is not taken: the test holds the hand
         teacher.act(&env).unwrap();
         expert.act(&env).unwrap();

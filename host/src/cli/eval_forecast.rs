@@ -500,11 +500,11 @@ pub fn evaluate(a: &Args, progress: bool) -> Result<Report> {
     if progress {
         eprintln!("eval-forecast: {} episodes of {}; {system2}", index.episodes.len(), a.data.display());
     }
-    if index.k_steps != ltm_core::config::DEFAULT_REPLAN_EVERY {
+    if index.k_steps != ltm_core::config::FORECAST_STEPS {
         eprintln!(
-            "eval-forecast: warning: the dataset's k is {} steps, the controller's {}",
+            "eval-forecast: warning: the dataset's k is {} steps, a forecast spans {}",
             index.k_steps,
-            ltm_core::config::DEFAULT_REPLAN_EVERY
+            ltm_core::config::FORECAST_STEPS
         );
     }
     let total = index.episodes.len();

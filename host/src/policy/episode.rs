@@ -136,7 +136,8 @@ impl Policy for LtmPolicy<'_> {
             if ctl.forecast_due() {
                 // the look-ahead starts from the shadow before it sees this state (its first
                 // action is the one it takes below)
-                let (m, to) = expert_lookahead(env, sh, self.factory.args.k, &cam, frame)?;
+                // the exact motion spans what a forecast spans, however often System 2 is called
+                let (m, to) = expert_lookahead(env, sh, ltm_core::config::FORECAST_STEPS, &cam, frame)?;
                 self.expert_to = Some([to[0] as f32, to[1] as f32, to[2] as f32]);
                 let flow = encoded_f16(&m);
                 if let System2Choice::Oracle(_, f) = &mut ctl.system2_mut().kind {

@@ -169,7 +169,8 @@ pub struct LtmArgs {
     /// Source of the previous motion.
     #[arg(long, value_enum, default_value_t = PrevMotionSource::Core)]
     pub prev_flow: PrevMotionSource,
-    /// Control steps between System-2 calls (k).
+    /// Control steps between System-2 calls (k). Every forecast (and the oracle's exact motion)
+    /// spans `config::FORECAST_STEPS` steps; a smaller k replans before its end.
     #[arg(long, default_value_t = config::DEFAULT_REPLAN_EVERY)]
     pub k: usize,
     /// Threads per tract model.
