@@ -9,11 +9,11 @@ H=target/release/host
 cargo build --release -p ltm-host
 ALL="--tasks all --cameras all"
 PLANAR="button-top,button-front,push,drawer-open,drawer-close,door-open,door-close,faucet-turn"
-# grid/, val/ and val2/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
+# grid/ and val*/ rows keep an episode log (results/NAME.jsonl): a stopped run resumes where it was
 run() {
   local name=$1; shift; echo "== $name: $*"
   mkdir -p "results/$(dirname "$name")"
-  local log=(); [[ $name == grid/* || $name == val/* || $name == val2/* ]] && log=(--log "results/$name.jsonl")
+  local log=(); [[ $name == grid/* || $name == val/* || $name == val2/* || $name == val3/* ]] && log=(--log "results/$name.jsonl")
   $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" "${log[@]}" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"
 }
 declare -A E=(
@@ -47,6 +47,13 @@ declare -A E=(
   [val2/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 54..58"
   [val2/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 54..58"
   [val2/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 54..58"
+  # a third (seeds 58..61, in no training root, 144 episodes) from session 30: the incumbent System 2 (9,400)
+  # was chosen on val/ (door-open 10/12 there, 36 % on the grid), so val/ favours it over any candidate;
+  # val2/ and val3/ were never used to pick it
+  [val3/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 58..62"
+  [val3/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 58..62"
+  [val3/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 58..62"
+  [val3/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 58..62"
   # LTM-planar (camera calibration + table plane, no depth or segmentation) on the tasks that need no depth
   [val/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 50..54"
   [val/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 50..54"
