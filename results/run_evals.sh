@@ -13,7 +13,7 @@ PLANAR="button-top,button-front,push,drawer-open,drawer-close,door-open,door-clo
 run() {
   local name=$1; shift; echo "== $name: $*"
   mkdir -p "results/$(dirname "$name")"
-  local log=(); [[ $name == grid/* || $name == val/* || $name == val2/* || $name == val3/* ]] && log=(--log "results/$name.jsonl")
+  local log=(); [[ $name == grid/* || $name == val*/* ]] && log=(--log "results/$name.jsonl")
   $H eval ${EVAL_THREADS:+--threads $EVAL_THREADS} "$@" "${log[@]}" --json "results/$name.json" --markdown "results/$name.md" --chart "results/$name.png"
 }
 declare -A E=(
