@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# One DAgger round of the ViT-T (issue 20): a checkpoint acts as LTM-S's System 1 with the
-# simulator's exact motion on 6 fresh seeds (216 episodes, in two chunks of 3 seeds), every
+# One DAgger round of the ViT-T (issue 20): a checkpoint acts as LTM-S's System 1 on 6 fresh
+# seeds (216 episodes, in two chunks of 3 seeds), fed the simulator's exact motion (`oracle`, the
+# default) or the shipped System 2's forecasts (`motion`: the shards then also keep the forecast
+# System 1 acted on, for `train_vit.py --seen-prob`), every
 # state is relabelled by the DAgger teacher (`Expert::teacher`), and each chunk is packed into
 # System-1 shards under models/data/s1/daggerN as soon as it is recorded, so a running
 # `train_vit.py` with that root in --shards picks it up at its next rescan.
 #
-#   bash models/dagger_round.sh N CHECKPOINT FIRST_SEED
+#   bash models/dagger_round.sh N CHECKPOINT FIRST_SEED [oracle|motion]
 #   bash models/dagger_round.sh 10 models/resume/system1_vit_p8d6_s24.resume.pt 816
 #
 # Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN (a
@@ -13,8 +15,9 @@
 # Never give it the validation seeds 50-57 or the grid seeds 100-124.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-[ $# -eq 3 ] || { echo "usage: $0 N CHECKPOINT FIRST_SEED" >&2; exit 2; }
-n=$1 ckpt=$2 first=$3
+[ $# -eq 3 ] || [ $# -eq 4 ] || { echo "usage: $0 N CHECKPOINT FIRST_SEED [oracle|motion]" >&2; exit 2; }
+n=$1 ckpt=$2 first=$3 motion=${4:-oracle}
+case "$motion" in oracle|motion) ;; *) echo "motion must be oracle or motion, got '$motion'" >&2; exit 2;; esac
 [ -f "$ckpt" ] || { echo "no checkpoint $ckpt" >&2; exit 1; }
 if (( first < 125 && first + 6 > 50 )); then
   echo "seeds $first..$((first + 6)) overlap seeds 50-124, kept out of training (validation 50-57, grid 100-124)" >&2; exit 1
@@ -26,6 +29,10 @@ mkdir -p "$dir"
 if [ -f "$models/.exported" ] && [ "$(cat "$models/.exported")" != "$ckpt" ]; then
   echo "round $n was exported from $(cat "$models/.exported"), not $ckpt (remove $dir to start it over)" >&2; exit 1
 fi
+if [ -f "$dir/.motion" ] && [ "$(cat "$dir/.motion")" != "$motion" ]; then
+  echo "round $n was recorded with $(cat "$dir/.motion") motion, not $motion (remove $dir to start it over)" >&2; exit 1
+fi
+echo "$motion" > "$dir/.motion"
 if [ ! -f "$models/.exported" ]; then
   rm -rf "$models"
   cp -r "$here/trained" "$models"
@@ -36,7 +43,7 @@ for c in 0 3; do
   s=$((first + c)) e=$((first + c + 3))
   [ -f "$dir/eps_$s.packed" ] && continue
   rm -rf "$dir/eps_$s"
-  "$host" sim record --policy ltm-s --model oracle --models "$models" --seeds "$s..$e" --frame-stride 2 \
+  "$host" sim record --policy ltm-s --model "$motion" --models "$models" --seeds "$s..$e" --frame-stride 2 \
     --out "$dir/eps_$s" > "$dir/eps_$s.log" 2>&1
   "$py" "$here/shard_data.py" --system1 --data "$dir/eps_$s" --out "$here/data/s1/dagger$n" --delete-episodes \
     >> "$dir/eps_$s.log" 2>&1

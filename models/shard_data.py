@@ -21,7 +21,12 @@ Shard layout (`<out>/shard_<first-episode-hash>/`):
   prev.npy   float16 [N, 2, H, W]  y(t, t-k), model space, 0 at an episode's first forecast
   grip.npy   uint8   [N, H, W]     1 on the gripper's pixels (hand, fingers)
   task.npy   int32   [N]           index into meta.json `tasks`
-  meta.json  {size, k_frames, motion_range, tasks: [[caption, ...], ...], episodes: [...], seeds}
+  meta.json  {size, k_frames, motion_range, tasks: [[caption, ...], ...], episodes: [...], seeds,
+              pairs, grip_change_only}
+`--grip-change-only` keeps only the pairs whose k-step motion window holds a change of the
+gripper command (the fingers closing or opening: ~2 pairs a change at stride 5), a root for
+train_motion.py to draw often, since a forecast that never shows the fingers open never lets
+LTM-H release what it holds.
 
 System 1's shards (`--system1`, for train_vit.py; issue 20): every frame of every episode, since
 the ViT-T's x_(i+j) runs over the whole window, and the action of every control step:
@@ -55,8 +60,19 @@ import ltm_contract as C
 import ltm_data
 
 
-def episode_pairs(d, k_frames_expected=None):
-    """(rgb, target, prev, grip, meta) of the kept pairs of one episode folder."""
+def grip_change_frames(meta, actions):
+    """Frames whose k-step motion window holds a change of the gripper command (the hand starts
+    open): the few pairs where the fingers close or open, which a forecast has to show for
+    LTM-H's grip to follow it."""
+    closed = np.concatenate([[False], actions[:, 3] > 0])
+    changes = np.flatnonzero(closed[1:] != closed[:-1])  # the step whose command differs
+    k_steps = meta["k_steps"]
+    return {t for t, s in enumerate(meta["frame_steps"]) if ((changes >= s) & (changes < s + k_steps)).any()}
+
+
+def episode_pairs(d, k_frames_expected=None, grip_change_only=False):
+    """(rgb, target, prev, grip, meta) of the kept pairs of one episode folder (only those of
+    `grip_change_frames` with `grip_change_only`)."""
     meta = json.loads((d / "meta.json").read_text())
     if abs(meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
         raise ValueError(f"{d}: motion_range {meta['motion_range']} != contract {C.MOTION_RANGE}")
@@ -73,13 +89,17 @@ def episode_pairs(d, k_frames_expected=None):
     mag = np.sqrt(((tgt * C.MOTION_RANGE * side) ** 2).sum(1)).mean((1, 2))
     t_max = rgb.shape[0]
     keep = [t for t in range(t_max) if mag[t] >= ltm_data.ZERO_MOTION_PX or t + k >= t_max - 1]
+    if grip_change_only:
+        labels = d / ("expert_actions.npy" if meta.get("relabelled_from") else "actions.npy")
+        changing = grip_change_frames(meta, np.load(labels))
+        keep = [t for t in keep if t in changing]
     prv[:k] = 0.0
     ids = [i for i, n in enumerate(meta["body_names"]) if n in ltm_data.GRIPPER_BODIES]
     grip = np.isin(seg[keep], ids).astype(np.uint8)
     return rgb[keep], tgt[keep].astype(np.float16), prv[keep].astype(np.float16), grip, meta
 
 
-def pack_system2(group):
+def pack_system2(group, grip_change_only=False):
     """System 2's arrays and meta of one shard (layout above), or None if no episode is kept."""
     rgbs, tgts, prvs, grips, tasks = [], [], [], [], []
     task_names, captions, names, seeds, k_frames = [], [], [], [], None
@@ -87,8 +107,10 @@ def pack_system2(group):
         meta = json.loads((d / "meta.json").read_text())
         if not (meta.get("success", False) or meta.get("relabelled_from")):
             continue  # a failed expert episode (a relabelled one carries the expert's labels either way)
-        rgb, tgt, prv, grip, meta = episode_pairs(d, k_frames)
+        rgb, tgt, prv, grip, meta = episode_pairs(d, k_frames, grip_change_only)
         k_frames = meta["k_frames"]
+        if not len(rgb):
+            continue
         if meta["task"] not in task_names:
             task_names.append(meta["task"])
             captions.append(list(meta["instructions"]))
@@ -102,7 +124,7 @@ def pack_system2(group):
               "grip": np.concatenate(grips), "task": np.concatenate(tasks)}
     meta = {"size": int(rgbs[0].shape[1]), "k_frames": k_frames, "motion_range": C.MOTION_RANGE,
             "tasks": captions, "task_names": task_names, "episodes": names, "seeds": sorted(set(seeds)),
-            "pairs": int(sum(len(r) for r in rgbs))}
+            "pairs": int(sum(len(r) for r in rgbs)), "grip_change_only": bool(grip_change_only)}
     return arrays, meta
 
 
@@ -191,8 +213,12 @@ def main():
     ap.add_argument("--episodes-per-shard", type=int, default=200)
     ap.add_argument("--delete-episodes", action="store_true", help="remove each episode folder once it is in a shard")
     ap.add_argument("--system1", action="store_true", help="System 1's shards (every frame and the actions) instead of System 2's")
+    ap.add_argument("--grip-change-only", action="store_true",
+                    help="System 2's pairs whose motion window holds a change of the gripper command, only (a root to draw more often)")
     a = ap.parse_args()
-    pack = pack_system1 if a.system1 else pack_system2
+    if a.system1 and a.grip_change_only:
+        raise SystemExit("--grip-change-only is for System 2's shards, not --system1")
+    pack = pack_system1 if a.system1 else (lambda g: pack_system2(g, True)) if a.grip_change_only else pack_system2
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     eps = ltm_data.episodes(a.data)

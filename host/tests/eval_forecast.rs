@@ -57,6 +57,15 @@ fn the_oracle_agrees_with_itself_and_a_trained_model_gives_finite_numbers() {
     // the controller's cadence: every k = 2 frames from the first
     let frames: Vec<u64> = r["states"].as_array().unwrap().iter().map(|s| s["frame"].as_u64().unwrap()).collect();
     assert_eq!(frames, (0..states).map(|i| 2 * i).collect::<Vec<_>>());
+    // the finger gaps: the oracle's own, and in the exact motion the expert's grasp closes them
+    let gap =
+        |s: &serde_json::Value, k: &str| s[k].as_array().map(|g| [g[0].as_f64().unwrap(), g[1].as_f64().unwrap()]);
+    let rows = r["states"].as_array().unwrap();
+    assert!(rows.iter().all(|s| gap(s, "oracle_gap_m") == gap(s, "forecast_gap_m")), "{rows:?}");
+    assert!(
+        rows.iter().any(|s| gap(s, "oracle_gap_m").is_some_and(|[now, then]| then < now - 0.02)),
+        "no forecast closes the fingers on the block: {rows:?}"
+    );
 
     let s = evaluate(&args(&root, "student"), false).unwrap();
     let o = &s.overall;

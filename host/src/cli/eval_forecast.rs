@@ -101,6 +101,11 @@ pub struct StateRow {
     pub oracle_grip: f32,
     /// Grip of the forecast's plan.
     pub forecast_grip: Option<f32>,
+    /// The finger gap of the oracle's plan, now and at the end of the motion (m), when both
+    /// fingers were seen and fitted ([`ltm_core::ltm_h::FingerGap`]).
+    pub oracle_gap_m: Option<[f32; 2]>,
+    /// The same for the forecast's plan.
+    pub forecast_gap_m: Option<[f32; 2]>,
     /// |oracle subgoal − ee| (m).
     pub oracle_move_m: f64,
     /// |forecast subgoal − ee| (m).
@@ -393,6 +398,8 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
             forecast_source: None,
             oracle_grip: po.grip,
             forecast_grip: None,
+            oracle_gap_m: po.finger_gap.map(|g| [g.now, g.then]),
+            forecast_gap_m: None,
             oracle_move_m: norm(d_o),
             forecast_move_m: None,
             angle_deg: None,
@@ -415,6 +422,7 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
                 let (count, sum) = moving_epe(oracle, &forecast, m.width, m.height);
                 row.forecast_source = Some(format!("{:?}", pf.source));
                 row.forecast_grip = Some(pf.grip);
+                row.forecast_gap_m = pf.finger_gap.map(|g| [g.now, g.then]);
                 row.forecast_move_m = Some(len_f);
                 row.grip_agree = Some(pf.grip == po.grip);
                 row.source_agree = Some(pf.source == po.source);
