@@ -192,7 +192,10 @@ def write_shard(out, group, pack=pack_system2):
     if packed is None:
         return None
     arrays, meta = packed
-    h = hashlib.sha1("\n".join(meta["episodes"]).encode()).hexdigest()[:12]
+    # the same episodes packed as grip-change pairs get another name: the loaders take a shard
+    # name once across all their roots
+    key = "\n".join(meta["episodes"]) + ("\ngrip-change-only" if meta.get("grip_change_only") else "")
+    h = hashlib.sha1(key.encode()).hexdigest()[:12]
     final = out / f"shard_{h}"
     if final.exists():
         return final
