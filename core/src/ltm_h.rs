@@ -36,6 +36,14 @@
 //!    `grasp_settle_steps`. A forecast that closes the fingers where nothing is lifted (the
 //!    first forecast of a pick) is undone where the grasp is, and no forecast needs to show the
 //!    fingers closing at the right moment.
+//!    **Release**: the fingers opening over a bowl move about a pixel each at 64 px, which a
+//!    learned forecast does not show, so the release does not wait for it: a closed hand that
+//!    holds something (its measured gap at least `empty_gap_m`), carried it up by
+//!    `release_rise_m` from where it closed and brought it down again by `release_lower_m` from
+//!    the top of the carry, opens (and waits `grasp_settle_steps`, holding still) when the
+//!    forecast moves it less than `release_still_m`: what the expert does over a place. A pick
+//!    that lifts its object and holds it up is never lowered, so it keeps the grip. Like the
+//!    grasp rule, it is off without `graspable_ids` (a drawer's handle is never let go).
 //! 4. **Hidden gripper** (fewer than `min_points` gripper pixels, or no consensus): the hand
 //!    follows the moving object, `subgoal = ee + displacement of the object point nearest the
 //!    hand` (a hand that cannot be seen while an object moves is most likely holding or
@@ -132,6 +140,15 @@ pub struct LtmHConfig {
     /// A closed hand whose measured finger gap is below this holds nothing (m; the simulated
     /// gripper's fingers shut are ~2 cm apart, around a 4 cm block ~5 cm).
     pub empty_gap_m: f32,
+    /// **Release** (module docs, step 3): a hand that closed on something and carried it up by
+    /// at least this much (m, along `up`, from where it closed to the highest point of the
+    /// carry)...
+    pub release_rise_m: f32,
+    /// ...and has brought it down again by at least this much from that highest point (m)...
+    pub release_lower_m: f32,
+    /// ...opens when the forecast moves it less than this (m): it was set down where the
+    /// forecast keeps the hand still. 0 turns the rule off.
+    pub release_still_m: f32,
 }
 
 impl LtmHConfig {
@@ -163,6 +180,9 @@ impl LtmHConfig {
             grasp_max_plans: 8,
             grasp_settle_steps: 10,
             empty_gap_m: 0.035,
+            release_rise_m: 0.07,
+            release_lower_m: 0.04,
+            release_still_m: 0.015,
         }
     }
 
@@ -182,8 +202,16 @@ impl LtmHConfig {
         if !(1..=MAX_STALL_STEPS).contains(&self.stall_steps) {
             return Err(Error::Config("ltm_h: stall_steps must be in 1..=MAX_STALL_STEPS"));
         }
-        let non_negative =
-            [self.stall_m, self.grasp_radius_m, self.object_moving_m, self.grasp_approach_m, self.empty_gap_m];
+        let non_negative = [
+            self.stall_m,
+            self.grasp_radius_m,
+            self.object_moving_m,
+            self.grasp_approach_m,
+            self.empty_gap_m,
+            self.release_rise_m,
+            self.release_lower_m,
+            self.release_still_m,
+        ];
         if self.finger_ids.is_some_and(|f| f[0] == f[1] || f.iter().any(|id| !self.gripper_ids.contains(id))) {
             return Err(Error::Config("ltm_h: finger_ids must be two distinct gripper_ids"));
         }
@@ -203,7 +231,7 @@ impl LtmHConfig {
             || !non_negative.iter().all(|v| v.is_finite() && *v >= 0.0)
         {
             return Err(Error::Config(
-                "ltm_h: action_scale, converge_m, gain, grip_change_m, grasp_reach_m must be > 0; stall_m, grasp_radius_m, object_moving_m, grasp_approach_m, empty_gap_m ≥ 0",
+                "ltm_h: action_scale, converge_m, gain, grip_change_m, grasp_reach_m must be > 0; stall_m, grasp_radius_m, object_moving_m, grasp_approach_m, empty_gap_m, release_rise_m, release_lower_m, release_still_m ≥ 0",
             ));
         }
         self.ransac.validate()
@@ -242,6 +270,18 @@ pub struct Grasp {
     pub ee_distance_m: f32,
 }
 
+/// The graspable object nearest the hand, and how the forecast moves it (for telling a carry,
+/// where it moves with the hand, from a release, where the hand leaves it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    /// Its segment id.
+    pub id: i32,
+    /// Distance from the end effector to its nearest lifted point (m).
+    pub ee_distance_m: f32,
+    /// The forecast displacement of the centroid of its lifted points (m).
+    pub displacement: Vec3,
+}
+
 /// The predicted motion of the object that moves most.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectMotion {
@@ -277,6 +317,10 @@ pub struct Plan {
     pub finger_gap: Option<FingerGap>,
     /// The graspable object the hand reaches for or closes on, when the grasp rule applies.
     pub grasp: Option<Grasp>,
+    /// The graspable object nearest the hand, when one was fitted.
+    pub held: Option<Held>,
+    /// The release rule opened the hand ([`LtmHConfig::release_still_m`]).
+    pub release: bool,
 }
 
 /// The gap between the two fingers' lifted points (distance of their centroids).
@@ -355,6 +399,26 @@ pub struct LtmH {
     history: History,
     grip: f32,
     grasping: Option<Grasping>,
+    carry: Option<Carry>,
+}
+
+/// What one forecast does to the objects ([`LtmH::most_moving_object`]).
+struct Objects {
+    /// The object that moves most.
+    moving: Option<ObjectMotion>,
+    /// The graspable object that moves most.
+    graspable: Option<Grasp>,
+    /// The graspable object nearest the hand.
+    held: Option<Held>,
+}
+
+/// Something the closed hand holds (the release rule): heights of the end effector along `up`.
+#[derive(Debug, Clone, Copy)]
+struct Carry {
+    /// Where the hand closed on it (m).
+    close_m: f32,
+    /// The highest point since (m).
+    peak_m: f32,
 }
 
 /// A grasp under way (the grasp rule).
@@ -379,6 +443,7 @@ impl LtmH {
             history: Deque::new(),
             grip: -1.0,
             grasping: None,
+            carry: None,
         })
     }
 
@@ -398,6 +463,7 @@ impl LtmH {
         self.history.clear();
         self.grip = -1.0;
         self.grasping = None;
+        self.carry = None;
     }
 
     /// Lifts the grid pixels whose segment satisfies `part` into `points`/`targets`.
@@ -493,22 +559,17 @@ impl LtmH {
         Some(FingerGap { now, then: now + sa + sb })
     }
 
-    /// The object that moves most, and the graspable object that moves most (with its grasp
-    /// point).
-    fn most_moving_object(
-        &mut self,
-        flow: &[f16],
-        depth: &[f32],
-        seg: &[i32],
-        ee: Vec3,
-    ) -> Result<(Option<ObjectMotion>, Option<Grasp>), Error> {
+    /// The object that moves most, the graspable object that moves most (with its grasp
+    /// point) and the graspable object nearest the hand.
+    fn most_moving_object(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], ee: Vec3) -> Result<Objects, Error> {
         let mut ids: HVec<i32, MAX_OBJECTS> = HVec::new();
         for &id in seg {
             if self.cfg.is_object(id) && !ids.contains(&id) && ids.push(id).is_err() {
                 break;
             }
         }
-        let (mut best, mut graspable): (Option<ObjectMotion>, Option<Grasp>) = (None, None);
+        let (mut best, mut graspable, mut held): (Option<ObjectMotion>, Option<Grasp>, Option<Held>) =
+            (None, None, None);
         for &id in &ids {
             self.collect(flow, depth, seg, |s| s == id);
             let Some(fit) = self.fit_collected(Motion::Rigid)? else { continue };
@@ -531,8 +592,12 @@ impl LtmH {
                 let lift_m = fit.displacement(centroid).dot(up);
                 graspable = Some(Grasp { id, point, moved_m, lift_m, ee_distance_m: nearest.1 });
             }
+            if self.cfg.graspable_ids.contains(&id) && held.is_none_or(|h| nearest.1 < h.ee_distance_m) {
+                let displacement = fit.displacement(self.centroid());
+                held = Some(Held { id, ee_distance_m: nearest.1, displacement });
+            }
         }
-        Ok((best, graspable))
+        Ok(Objects { moving: best, graspable, held })
     }
 }
 
@@ -563,7 +628,7 @@ impl ActionMapper for LtmH {
             self.collect(forecast, depth, seg, |s| gripper_ids.contains(&s));
         }
         let gripper = self.fit_collected(Motion::Translation)?;
-        let (object, graspable) = self.most_moving_object(forecast, depth, seg, ee)?;
+        let Objects { moving: object, graspable, held } = self.most_moving_object(forecast, depth, seg, ee)?;
 
         let finger_gap = gripper.and_then(|g| self.finger_gap(forecast, depth, seg, g.translation));
 
@@ -623,9 +688,31 @@ impl ActionMapper for LtmH {
             }
         }
         self.grasping = grasping;
+        // what the closed hand holds, and whether it was carried up, set down again and the
+        // forecast keeps the hand still there: then it lets go (and waits for the fingers)
+        let c = &self.cfg;
+        let h = ee.dot(c.up);
+        let holding = grip > 0.0 && finger_gap.is_none_or(|f| f.now >= c.empty_gap_m);
+        let carry = match (self.carry.take(), holding) {
+            (_, false) => None,
+            (Some(k), true) => Some(Carry { peak_m: k.peak_m.max(h), ..k }),
+            (None, true) => Some(Carry { close_m: h, peak_m: h }),
+        };
+        let set_down =
+            carry.is_some_and(|k| k.peak_m - k.close_m >= c.release_rise_m && k.peak_m - h >= c.release_lower_m);
+        let release = c.release_still_m > 0.0
+            && !c.graspable_ids.is_empty()
+            && grasp.is_none()
+            && set_down
+            && subgoal.distance(ee) < c.release_still_m;
+        if release {
+            (grip, settle_steps, subgoal) = (-1.0, c.grasp_settle_steps, ee);
+        }
+        self.carry = carry.filter(|_| !release);
         self.grip = grip;
         self.history.clear();
-        self.plan = Some(Plan { subgoal, grip, source, gripper, object, settle_steps, finger_gap, grasp });
+        self.plan =
+            Some(Plan { subgoal, grip, source, gripper, object, settle_steps, finger_gap, grasp, held, release });
         Ok(())
     }
 
@@ -1089,6 +1176,66 @@ mod tests {
     }
 
     #[test]
+    fn a_carried_object_set_down_where_the_forecast_keeps_still_is_let_go() {
+        let cam = top_camera();
+        // closed around the block (fingers 6 px, ~7.7 cm apart, above empty_gap_m)
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 36), (27, 31), 0.8);
+        s.rect(FINGER, (28, 29), (31, 34), 0.82);
+        s.rect(FINGER_R, (34, 35), (31, 34), 0.82);
+        s.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        let all = [HAND, FINGER, FINGER_R, BLOCK];
+        let closing = s.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)]);
+        let up = s.flow(&cam, &all, Vec3::Z * 0.05);
+        let down = s.flow(&cam, &all, -Vec3::Z * 0.05);
+        let still = s.flow(&cam, &all, Vec3::ZERO);
+        let at = |z: f32| Vec3::new(0.0, 0.4, z);
+        let mapper = |release_still_m: f32| {
+            let mut c = finger_config(cam);
+            c.graspable_ids.push(BLOCK).unwrap();
+            LtmH::new(LtmHConfig { release_still_m, ..c }).unwrap()
+        };
+        // plans `steps` (forecast, ee height) in order; the last plan
+        let run = |m: &mut LtmH, steps: &[(&[f16], f32)]| {
+            for &(f, z) in steps {
+                m.plan(f, &s.obs(at(z))).unwrap();
+            }
+            *m.last_plan().unwrap()
+        };
+        // closed at 2 cm, carried up to 10 cm (rise 8 cm ≥ release_rise_m), back down to 5 cm
+        // (lowered 5 cm ≥ release_lower_m) where the forecast keeps the hand still: let go, wait
+        let carried: [(&[f16], f32); 3] = [(&closing, 0.02), (&up, 0.06), (&up, 0.10)];
+        let mut m = mapper(0.015);
+        let p = run(&mut m, &[&carried[..], &[(&down, 0.10), (&still, 0.05)]].concat());
+        assert_eq!((p.grip, p.settle_steps, p.release), (-1.0, 10, true));
+        assert!((p.subgoal - at(0.05)).length() < 1e-6, "holds still while the fingers open: {}", p.subgoal);
+        assert_eq!(act_at(&mut m, &still, &s, at(0.05), 9), Act { action: [0.0, 0.0, 0.0, -1.0], replan: None });
+        // each condition alone keeps the grip: still at the top of the carry (a pick that holds
+        // its object up), still after a rise too small to be a carry, still at the bottom while
+        // the forecast moves the hand on, and the rule turned off
+        for (what, still_m, steps) in [
+            ("not lowered", 0.015_f32, [&carried[..], &[(&still, 0.08)]].concat()),
+            ("not carried", 0.015, vec![(&closing[..], 0.02), (&up, 0.06), (&still, 0.02)]),
+            ("moving on", 0.015, [&carried[..], &[(&down, 0.05)]].concat()),
+            ("rule off", 0.0, [&carried[..], &[(&still, 0.05)]].concat()),
+            ("nothing graspable", -1.0, [&carried[..], &[(&still, 0.05)]].concat()),
+        ] {
+            let mut m = mapper(still_m.max(0.0));
+            if still_m < 0.0 {
+                m = LtmH::new(LtmHConfig { graspable_ids: HVec::new(), ..m.config().clone() }).unwrap();
+            }
+            let p = run(&mut m, &steps);
+            assert_eq!((p.grip, p.release), (1.0, false), "{what}");
+        }
+        // opened by the forecast (or let go), the carry is forgotten: closing again at the
+        // bottom and keeping still there is no release
+        let mut m = mapper(0.015);
+        run(&mut m, &[&carried[..], &[(&still, 0.05)]].concat());
+        let p = run(&mut m, &[(&closing, 0.05), (&still, 0.05)]);
+        assert_eq!((p.grip, p.release), (1.0, false));
+    }
+
+    #[test]
     fn bad_configs_are_refused() {
         let ok = config(top_camera());
         assert!(ok.validate().is_ok());
@@ -1115,6 +1262,9 @@ mod tests {
             LtmHConfig { grasp_reach_m: 0.0, ..ok.clone() },
             LtmHConfig { grasp_depth_m: f32::INFINITY, ..ok.clone() },
             LtmHConfig { empty_gap_m: -0.01, ..ok.clone() },
+            LtmHConfig { release_rise_m: -0.01, ..ok.clone() },
+            LtmHConfig { release_lower_m: f32::NAN, ..ok.clone() },
+            LtmHConfig { release_still_m: -1.0, ..ok.clone() },
         ] {
             assert!(matches!(bad.validate(), Err(Error::Config(_))), "{bad:?}");
         }

@@ -66,6 +66,18 @@ fn the_oracle_agrees_with_itself_and_a_trained_model_gives_finite_numbers() {
         rows.iter().any(|s| gap(s, "oracle_gap_m").is_some_and(|[now, then]| then < now - 0.02)),
         "no forecast closes the fingers on the block: {rows:?}"
     );
+    // the block nearest the hand: the oracle's own, and once lifted it moves with the hand
+    let held = |s: &serde_json::Value, k: &str| {
+        s[k].as_array().map(|h| h.iter().map(|v| v.as_f64().unwrap()).collect::<Vec<_>>())
+    };
+    assert!(rows.iter().all(|s| held(s, "oracle_held_m") == held(s, "forecast_held_m")), "{rows:?}");
+    assert!(
+        rows.iter().any(|s| held(s, "oracle_held_m").is_some_and(|h| {
+            let leave = (h[1] * h[1] + h[2] * h[2] + h[3] * h[3]).sqrt();
+            h[0] <= 0.04 && leave < 0.01 && s["oracle_move_m"].as_f64().unwrap() > 0.02
+        })),
+        "the block never moves with the hand: {rows:?}"
+    );
 
     let s = evaluate(&args(&root, "student"), false).unwrap();
     let o = &s.overall;

@@ -106,6 +106,13 @@ pub struct StateRow {
     pub oracle_gap_m: Option<[f32; 2]>,
     /// The same for the forecast's plan.
     pub forecast_gap_m: Option<[f32; 2]>,
+    /// The graspable object nearest the hand in the oracle's plan: its distance from the end
+    /// effector and how far the hand moves from it over the motion (hand translation − the
+    /// object's centroid displacement, world x, y, z; m), when both were fitted
+    /// ([`ltm_core::ltm_h::Held`]).
+    pub oracle_held_m: Option<[f32; 4]>,
+    /// The same for the forecast's plan.
+    pub forecast_held_m: Option<[f32; 4]>,
     /// |oracle subgoal − ee| (m).
     pub oracle_move_m: f64,
     /// |forecast subgoal − ee| (m).
@@ -400,6 +407,8 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
             forecast_grip: None,
             oracle_gap_m: po.finger_gap.map(|g| [g.now, g.then]),
             forecast_gap_m: None,
+            oracle_held_m: held_m(&po),
+            forecast_held_m: None,
             oracle_move_m: norm(d_o),
             forecast_move_m: None,
             angle_deg: None,
@@ -423,6 +432,7 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
                 row.forecast_source = Some(format!("{:?}", pf.source));
                 row.forecast_grip = Some(pf.grip);
                 row.forecast_gap_m = pf.finger_gap.map(|g| [g.now, g.then]);
+                row.forecast_held_m = held_m(&pf);
                 row.forecast_move_m = Some(len_f);
                 row.grip_agree = Some(pf.grip == po.grip);
                 row.source_agree = Some(pf.source == po.source);
@@ -433,6 +443,13 @@ fn episode(ep: &Episode, factory: &Factory, sys2: &mut AnyForecaster, seed: u64)
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// [distance, hand − object displacement] of a plan's nearest graspable object.
+fn held_m(p: &Plan) -> Option<[f32; 4]> {
+    let (h, g) = (p.held?, p.gripper?);
+    let leave = g.translation - h.displacement;
+    Some([h.ee_distance_m, leave.x, leave.y, leave.z])
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {

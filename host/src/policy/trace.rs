@@ -45,6 +45,9 @@ pub struct TracePlan {
     /// the hand (m).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grasp: Option<(i32, f32, f32)>,
+    /// LTM-H's release rule opened the hand at this plan.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub release: bool,
     /// LTM-planar: the end effector's pixel, the gripper's and the ring's forecast motion (px)
     /// and the gripper's radius (px).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -106,6 +109,7 @@ impl TracePlan {
             finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
             object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
             grasp: p.grasp.map(|g| (g.id, g.moved_m, g.ee_distance_m)),
+            release: p.release,
             planar: None,
         }
     }
@@ -119,6 +123,7 @@ impl TracePlan {
             finger_gap: None,
             object: None,
             grasp: None,
+            release: false,
             planar: Some(TracePlanar {
                 ee_px: p.ee_px.map(|v| v.to_array()),
                 motion_px: p.motion_px.to_array(),
