@@ -62,6 +62,8 @@ declare -A E=(
   [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 100..125"
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
+  # grid/ltm-h_{motion,oracle}_no-release are the same two LTM-H rows from before the release rule (session 32),
+  # with the same models (the shas in their logs' headers)
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 100..125"
