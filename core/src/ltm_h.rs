@@ -38,12 +38,13 @@
 //!    fingers closing at the right moment.
 //!    **Release**: the fingers opening over a bowl move about a pixel each at 64 px, which a
 //!    learned forecast does not show, so the release does not wait for it: a closed hand that
-//!    holds something (its measured gap at least `empty_gap_m`), carried it up by
-//!    `release_rise_m` from where it closed and brought it down again by `release_lower_m` from
-//!    the top of the carry, opens (and waits `grasp_settle_steps`, holding still) when the
-//!    forecast moves it less than `release_still_m`: what the expert does over a place. A pick
-//!    that lifts its object and holds it up is never lowered, so it keeps the grip. Like the
-//!    grasp rule, it is off without `graspable_ids` (a drawer's handle is never let go).
+//!    holds something (its measured gap at least `empty_gap_m`, or the fingers hidden),
+//!    carried it up by `release_rise_m` from where it closed and brought it down again by
+//!    `release_lower_m` from the top of the carry, opens (and waits `grasp_settle_steps`,
+//!    holding still) when the forecast moves it less than `release_still_m`: what the expert
+//!    does over a place. A pick that lifts its object and holds it up is never lowered, so it
+//!    keeps the grip. Like the grasp rule, it is off without `graspable_ids` (a drawer's
+//!    handle is never let go).
 //! 4. **Hidden gripper** (fewer than `min_points` gripper pixels, or no consensus): the hand
 //!    follows the moving object, `subgoal = ee + displacement of the object point nearest the
 //!    hand` (a hand that cannot be seen while an object moves is most likely holding or
