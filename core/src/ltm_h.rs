@@ -586,16 +586,18 @@ impl LtmH {
             if best.is_none_or(|b| cand.moved_m > b.moved_m) {
                 best = Some(cand);
             }
-            if self.cfg.graspable_ids.contains(&id) && graspable.is_none_or(|g| moved_m > g.moved_m) {
-                let (up, centroid) = (self.cfg.up, self.centroid());
+            if !self.cfg.graspable_ids.contains(&id) {
+                continue;
+            }
+            let (up, centroid) = (self.cfg.up, self.centroid());
+            if graspable.is_none_or(|g| moved_m > g.moved_m) {
                 let top = self.points.iter().map(|&x| x.dot(up)).fold(f32::NEG_INFINITY, f32::max);
                 let point = centroid + up * (top - self.cfg.grasp_depth_m - centroid.dot(up));
                 let lift_m = fit.displacement(centroid).dot(up);
                 graspable = Some(Grasp { id, point, moved_m, lift_m, ee_distance_m: nearest.1 });
             }
-            if self.cfg.graspable_ids.contains(&id) && held.is_none_or(|h| nearest.1 < h.ee_distance_m) {
-                let displacement = fit.displacement(self.centroid());
-                held = Some(Held { id, ee_distance_m: nearest.1, displacement });
+            if held.is_none_or(|h| nearest.1 < h.ee_distance_m) {
+                held = Some(Held { id, ee_distance_m: nearest.1, displacement: fit.displacement(centroid) });
             }
         }
         Ok(Objects { moving: best, graspable, held })
@@ -848,6 +850,22 @@ mod tests {
         s.rect(FINGER, (33, 35), (31, 34), 0.82);
         s.rect(BLOCK, (44, 48), (40, 44), 0.96);
         s
+    }
+
+    /// A hand closed around a block: fingers 6 px, ~7.7 cm apart at 0.82 m (above
+    /// `empty_gap_m`), the block beside them, its top 5 cm above the table.
+    fn held_scene() -> Scene {
+        let mut s = Scene::new(1.0);
+        s.rect(HAND, (27, 36), (27, 31), 0.8);
+        s.rect(FINGER, (28, 29), (31, 34), 0.82);
+        s.rect(FINGER_R, (34, 35), (31, 34), 0.82);
+        s.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        s
+    }
+
+    /// The hand still, each finger sliding 2 cm towards the other.
+    fn closing_fingers(s: &Scene, cam: &Pinhole) -> [f16; 2 * N] {
+        s.flow_parts(cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)])
     }
 
     fn act_at(m: &mut LtmH, f: &[f16], s: &Scene, ee: Vec3, j: usize) -> Act {
@@ -1158,17 +1176,11 @@ mod tests {
         assert_eq!((p.grip, p.settle_steps, p.source), (-1.0, 10, SubgoalSource::Grasp));
 
         // closed around the block (fingers 6 px, ~7.7 cm apart): the forecast leads, the grip holds
-        let mut held = Scene::new(1.0);
-        held.rect(HAND, (27, 36), (27, 31), 0.8);
-        held.rect(FINGER, (28, 29), (31, 34), 0.82);
-        held.rect(FINGER_R, (34, 35), (31, 34), 0.82);
-        held.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        let held = held_scene();
         let mut c = finger_config(cam);
         c.graspable_ids.push(BLOCK).unwrap();
         let mut m = LtmH::new(c).unwrap();
-        let closing =
-            held.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)]);
-        m.plan(&closing, &held.obs(above)).unwrap();
+        m.plan(&closing_fingers(&held, &cam), &held.obs(above)).unwrap();
         assert_eq!(m.last_plan().unwrap().grip, 1.0, "the forecast closes the fingers");
         m.plan(&held.flow(&cam, &all, Vec3::new(0.0, 0.0, 0.05)), &held.obs(above)).unwrap();
         let p = *m.last_plan().unwrap();
@@ -1179,14 +1191,9 @@ mod tests {
     #[test]
     fn a_carried_object_set_down_where_the_forecast_keeps_still_is_let_go() {
         let cam = top_camera();
-        // closed around the block (fingers 6 px, ~7.7 cm apart, above empty_gap_m)
-        let mut s = Scene::new(1.0);
-        s.rect(HAND, (27, 36), (27, 31), 0.8);
-        s.rect(FINGER, (28, 29), (31, 34), 0.82);
-        s.rect(FINGER_R, (34, 35), (31, 34), 0.82);
-        s.rect(BLOCK, (40, 44), (31, 35), 0.95);
+        let s = held_scene();
         let all = [HAND, FINGER, FINGER_R, BLOCK];
-        let closing = s.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)]);
+        let closing = closing_fingers(&s, &cam);
         let up = s.flow(&cam, &all, Vec3::Z * 0.05);
         let down = s.flow(&cam, &all, -Vec3::Z * 0.05);
         let still = s.flow(&cam, &all, Vec3::ZERO);
