@@ -170,7 +170,11 @@ fn the_trace_logs_every_system2_call_with_its_ltm_h_plan() {
         assert_eq!(e.step, *step);
         let plan = e.plan.as_ref().expect("LTM-H plans every forecast");
         assert!(plan.subgoal.iter().all(|v| v.is_finite()) && plan.grip.abs() == 1.0, "{plan:?}");
+        assert_eq!(plan.hand_move.is_some(), plan.gripper_inliers.is_some(), "the hand's move when it was fitted");
     }
+    // the blocks are graspable: the one nearest the hand is reported, 10+ cm away at the start
+    let held = forecasts[0].plan.as_ref().unwrap().held.expect("a block is seen");
+    assert!(held.1 > 0.1 && held.2.iter().all(|v| v.is_finite()), "{held:?}");
     assert!(p.trace.iter().filter(|e| e.event == "replan").all(|e| e.reason.is_some() && e.plan.is_none()));
     let line = serde_json::to_string(forecasts[0]).unwrap();
     assert!(line.contains("\"source\"") && line.contains("\"subgoal\""), "{line}");

@@ -37,6 +37,9 @@ pub struct TracePlan {
     pub grip: f32,
     /// Inliers of the gripper's fit, when the gripper was fitted.
     pub gripper_inliers: Option<usize>,
+    /// The hand's forecast translation over the look-ahead (world, m), when it was fitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hand_move: Option<[f32; 3]>,
     /// Finger gap now and at the end of the forecast (m).
     pub finger_gap: Option<[f32; 2]>,
     /// The most-moving object: id, how far it moves (m), distance to the hand (m).
@@ -45,6 +48,10 @@ pub struct TracePlan {
     /// the hand (m).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grasp: Option<(i32, f32, f32)>,
+    /// The graspable object nearest the hand: id, distance to the hand (m), the forecast
+    /// displacement of its centroid (world, m; its `up` part is the lift the grasp rule reads).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held: Option<(i32, f32, [f32; 3])>,
     /// LTM-H's release rule opened the hand at this plan.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub release: bool,
@@ -106,9 +113,11 @@ impl TracePlan {
             subgoal: p.subgoal.to_array(),
             grip: p.grip,
             gripper_inliers: p.gripper.map(|g| g.inliers),
+            hand_move: p.gripper.map(|g| g.translation.to_array()),
             finger_gap: p.finger_gap.map(|g| [g.now, g.then]),
             object: p.object.map(|o| (o.id, o.moved_m, o.ee_distance_m)),
             grasp: p.grasp.map(|g| (g.id, g.moved_m, g.ee_distance_m)),
+            held: p.held.map(|h| (h.id, h.ee_distance_m, h.displacement.to_array())),
             release: p.release,
             planar: None,
         }
@@ -120,9 +129,11 @@ impl TracePlan {
             subgoal: p.subgoal.to_array(),
             grip: p.grip,
             gripper_inliers: None,
+            hand_move: None,
             finger_gap: None,
             object: None,
             grasp: None,
+            held: None,
             release: false,
             planar: Some(TracePlanar {
                 ee_px: p.ee_px.map(|v| v.to_array()),
