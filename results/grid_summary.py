@@ -41,6 +41,8 @@ FULL = 0
 H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule"
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
 H1R = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32)"
+H1R7 = ("hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32), "
+        "grasp radius 7 cm (session 33)")
 S1 = "ViT-T (session 25's + DAgger rounds 13–16 at j = 0, near-target pairs ×4, session 26)"
 S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
@@ -56,7 +58,9 @@ ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
     ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1R,
+    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1R7,
+     "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-h_motion_radius4", "LTM-H, fast System 2, grasp radius 4 cm", "motion, as `ltm-h_motion`", H1R,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-h_motion_no-release", "LTM-H, fast System 2, before the release rule", "motion, as `ltm-h_motion`", H1G,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
@@ -80,8 +84,10 @@ ROWS = [
     ("ltm-h_student-quant", "LTM-H, int8 weights", "student-quant, 2 calls", H1,
      "ltm-h model=student-quant steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-h_teacher4", "LTM-H, teacher", "teacher, 4 DDIM steps (only the student was fine-tuned on recorded motion)", H1, "ltm-h model=teacher steps=4 prev-flow=core k=10"),
-    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1R,
+    ("ltm-h_oracle", "LTM-H, oracle motion", "exact motion of the expert's next k steps", H1R7,
      "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-h_oracle_radius4", "LTM-H, oracle motion, grasp radius 4 cm", "exact motion of the expert's next k steps",
+     H1R, "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-h_oracle_no-release", "LTM-H, oracle motion, before the release rule",
      "exact motion of the expert's next k steps", H1G, "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
@@ -277,10 +283,14 @@ def summary(rows):
 
     compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
             gain("motion − student"))
-    compare("ltm-h_motion", "ltm-h_motion_no-release", "LTM-H's release rule (fast System 2)",
+    compare("ltm-h_motion_radius4", "ltm-h_motion_no-release", "LTM-H's release rule (fast System 2)",
             gain("with − without"))
-    compare("ltm-h_oracle", "ltm-h_oracle_no-release", "LTM-H's release rule (oracle motion)",
+    compare("ltm-h_oracle_radius4", "ltm-h_oracle_no-release", "LTM-H's release rule (oracle motion)",
             gain("with − without"))
+    compare("ltm-h_motion", "ltm-h_motion_radius4", "LTM-H's grasp radius 7 cm against 4 cm (fast System 2)",
+            gain("7 − 4 cm"))
+    compare("ltm-h_oracle", "ltm-h_oracle_radius4", "LTM-H's grasp radius 7 cm against 4 cm (oracle motion)",
+            gain("7 − 4 cm"))
     compare("ltm-s_oracle_vit-small", "ltm-s_oracle", "the narrower ViT-T (3 ms) against the shipped one "
             "(LTM-S, oracle motion)", gain("narrower − shipped"))
     compare("ltm-s_motion_vit-small", "ltm-s_motion", "the narrower ViT-T (3 ms) against the shipped one "

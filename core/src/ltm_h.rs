@@ -109,7 +109,8 @@ pub struct LtmHConfig {
     pub stall_steps: usize,
     /// The hand stalled when it moved less than this over the window (m).
     pub stall_m: f32,
-    /// Grasp only when the end effector is this close to the object (m).
+    /// Grasp only when the end effector is this close to the object (m; the default 7 cm:
+    /// learned forecasts often lift the block while the hand is still 5–7 cm from it).
     pub grasp_radius_m: f32,
     /// An object moves when some lifted point of it is predicted to move further (m).
     pub object_moving_m: f32,
@@ -167,7 +168,7 @@ impl LtmHConfig {
             converge_m: 0.004,
             stall_steps: 4,
             stall_m: 0.001,
-            grasp_radius_m: 0.04,
+            grasp_radius_m: 0.07,
             object_moving_m: 0.01,
             gain: 1.0,
             grip_settle_steps: 3,
@@ -1165,7 +1166,7 @@ mod tests {
         assert!((p.subgoal - over).length() < 1e-3, "subgoal {} vs {over}", p.subgoal);
         // the same forecast from farther than grasp_radius_m starts no grasp
         m.reset();
-        assert_eq!(plan(&mut m, &lift, block + Vec3::new(0.0, 0.0, 0.06)).source, SubgoalSource::Gripper);
+        assert_eq!(plan(&mut m, &lift, block + Vec3::new(0.0, 0.0, 0.09)).source, SubgoalSource::Gripper);
         // at the grasp point: close, and wait for the fingers
         let p = plan(&mut m, &lift, grasp_point);
         assert_eq!((p.grip, p.settle_steps, p.source), (1.0, 10, SubgoalSource::Grasp));
