@@ -35,7 +35,12 @@
 //!    hand then hides the object); within `grasp_reach_m` of it, the gripper closes and waits
 //!    `grasp_settle_steps`. A forecast that closes the fingers where nothing is lifted (the
 //!    first forecast of a pick) is undone where the grasp is, and no forecast needs to show the
-//!    fingers closing at the right moment.
+//!    fingers closing at the right moment. Nor does an open hand that the forecast brought over
+//!    a graspable object's grasp point itself (within `grasp_reach_m` of it horizontally and
+//!    lower than `grasp_approach_m` above it, where the expert closes, its fingers reaching
+//!    down around the object): it closes there and waits `grasp_settle_steps`, once it has
+//!    been farther than `grasp_approach_m` from every graspable object since it last opened
+//!    (a hand that has just let go of something does not close on it again).
 //!    **Release**: the fingers opening over a bowl move about a pixel each at 64 px, which a
 //!    learned forecast does not show, so the release does not wait for it: a closed hand that
 //!    holds something (its measured gap at least `empty_gap_m`, or the fingers hidden),
@@ -282,6 +287,8 @@ pub struct Held {
     pub ee_distance_m: f32,
     /// The forecast displacement of the centroid of its lifted points (m).
     pub displacement: Vec3,
+    /// Its grasp point (as [`Grasp::point`]; world, m).
+    pub point: Vec3,
 }
 
 /// The predicted motion of the object that moves most.
@@ -402,6 +409,10 @@ pub struct LtmH {
     grip: f32,
     grasping: Option<Grasping>,
     carry: Option<Carry>,
+    /// The open hand has been farther than `grasp_approach_m` from every graspable object since
+    /// it last opened: only then does reaching a grasp point close it (a hand that has just let
+    /// go of something beside it does not close on it again).
+    clear: bool,
 }
 
 /// What one forecast does to the objects ([`LtmH::most_moving_object`]).
@@ -446,6 +457,7 @@ impl LtmH {
             grip: -1.0,
             grasping: None,
             carry: None,
+            clear: false,
         })
     }
 
@@ -466,6 +478,7 @@ impl LtmH {
         self.grip = -1.0;
         self.grasping = None;
         self.carry = None;
+        self.clear = false;
     }
 
     /// Lifts the grid pixels whose segment satisfies `part` into `points`/`targets`.
@@ -591,14 +604,15 @@ impl LtmH {
                 continue;
             }
             let (up, centroid) = (self.cfg.up, self.centroid());
+            let top = self.points.iter().map(|&x| x.dot(up)).fold(f32::NEG_INFINITY, f32::max);
+            let point = centroid + up * (top - self.cfg.grasp_depth_m - centroid.dot(up));
+            let displacement = fit.displacement(centroid);
             if graspable.is_none_or(|g| moved_m > g.moved_m) {
-                let top = self.points.iter().map(|&x| x.dot(up)).fold(f32::NEG_INFINITY, f32::max);
-                let point = centroid + up * (top - self.cfg.grasp_depth_m - centroid.dot(up));
-                let lift_m = fit.displacement(centroid).dot(up);
+                let lift_m = displacement.dot(up);
                 graspable = Some(Grasp { id, point, moved_m, lift_m, ee_distance_m: nearest.1 });
             }
             if held.is_none_or(|h| nearest.1 < h.ee_distance_m) {
-                held = Some(Held { id, ee_distance_m: nearest.1, displacement: fit.displacement(centroid) });
+                held = Some(Held { id, ee_distance_m: nearest.1, displacement, point });
             }
         }
         Ok(Objects { moving: best, graspable, held })
@@ -690,6 +704,19 @@ impl ActionMapper for LtmH {
             if grip > 0.0 {
                 grasping = None;
             }
+        } else if let Some(h) = held.filter(|h| {
+            // an open hand at the grasp point of a graspable object closes on it, whatever the
+            // forecast shows of the fingers (about a pixel each at 64 px)
+            // (over it, within grasp_reach_m, and lower than grasp_approach_m above it: where
+            // the expert closes, its fingers reaching down around the object)
+            let (off, up) = (ee - h.point, self.cfg.up);
+            let over = (off - up * off.dot(up)).length() <= self.cfg.grasp_reach_m;
+            let between = (-self.cfg.grasp_reach_m..self.cfg.grasp_approach_m).contains(&off.dot(up));
+            self.clear && self.grip < 0.0 && grip < 0.0 && over && between
+        }) {
+            let (moved_m, lift_m) = (h.displacement.length(), h.displacement.dot(self.cfg.up));
+            let g = Grasp { id: h.id, point: h.point, moved_m, lift_m, ee_distance_m: h.ee_distance_m };
+            (grip, settle_steps, grasp) = (1.0, self.cfg.grasp_settle_steps, Some(g));
         }
         self.grasping = grasping;
         // what the closed hand holds, and whether it was carried up, set down again and the
@@ -713,6 +740,8 @@ impl ActionMapper for LtmH {
             (grip, settle_steps, subgoal) = (-1.0, c.grasp_settle_steps, ee);
         }
         self.carry = carry.filter(|_| !release);
+        let far = held.is_none_or(|h| h.ee_distance_m > c.grasp_approach_m);
+        self.clear = !(grip < 0.0 && self.grip > 0.0) && (self.clear || far);
         self.grip = grip;
         self.history.clear();
         self.plan =
@@ -1187,6 +1216,47 @@ mod tests {
         let p = *m.last_plan().unwrap();
         assert_eq!((p.grip, p.settle_steps, p.source, p.grasp), (1.0, 0, SubgoalSource::Gripper, None));
         assert!((p.subgoal - (above + Vec3::new(0.0, 0.0, 0.05))).length() < 3e-3, "{}", p.subgoal);
+    }
+
+    #[test]
+    fn an_open_hand_come_down_over_a_grasp_point_closes_on_it_unless_it_just_let_go_there() {
+        let cam = top_camera();
+        // open fingers ~7.7 cm apart, a block beside them, its top 5 cm above the table
+        let s = held_scene();
+        let b = s.centroid(&cam, BLOCK);
+        let point = Vec3::new(b.x, b.y, 0.05 - 0.03);
+        let mut c = finger_config(cam);
+        c.graspable_ids.push(BLOCK).unwrap();
+        let mut m = LtmH::new(c).unwrap();
+        let all = [HAND, FINGER, FINGER_R, BLOCK];
+        // the forecast keeps everything still (it shows no closing fingers)
+        let still = s.flow(&cam, &all, Vec3::ZERO);
+        let opening = s.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, -Vec3::X * 0.02), (FINGER_R, Vec3::X * 0.02)]);
+        let plan = |m: &mut LtmH, f: &[f16], ee: Vec3| {
+            m.plan(f, &s.obs(ee)).unwrap();
+            *m.last_plan().unwrap()
+        };
+        // at the grasp point on the first plan: not yet seen clear of the block, stays open
+        assert_eq!(plan(&mut m, &still, point).grip, -1.0);
+        // seen far from it, then over it 4 cm above the grasp point: close, and wait for the fingers
+        assert_eq!(plan(&mut m, &still, point + Vec3::Z * 0.2).grip, -1.0);
+        assert_eq!(plan(&mut m, &still, point + Vec3::Z * 0.08).grip, -1.0, "higher than grasp_approach_m");
+        assert_eq!(plan(&mut m, &still, point + Vec3::new(0.03, 0.0, 0.04)).grip, -1.0, "beside it");
+        let p = plan(&mut m, &still, point + Vec3::Z * 0.04);
+        assert_eq!((p.grip, p.settle_steps, p.source), (1.0, 10, SubgoalSource::Gripper));
+        let g = p.grasp.unwrap();
+        assert!(g.id == BLOCK && (g.point - point).length() < 1e-4, "{g:?}");
+        // let go there (the forecast opens the fingers): it does not close on the block again
+        // until the hand has been clear of it
+        assert_eq!(plan(&mut m, &opening, point).grip, -1.0);
+        assert_eq!(plan(&mut m, &still, point).grip, -1.0);
+        assert_eq!(plan(&mut m, &still, point + Vec3::Z * 0.2).grip, -1.0);
+        assert_eq!(plan(&mut m, &still, point).grip, 1.0);
+        // nothing graspable: the rule is off
+        let mut m = LtmH::new(finger_config(cam)).unwrap();
+        for z in [0.2, 0.0] {
+            assert_eq!(plan(&mut m, &still, point + Vec3::Z * z).grip, -1.0);
+        }
     }
 
     #[test]
