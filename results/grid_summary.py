@@ -42,7 +42,7 @@ H1 = "hand-crafted (depth + segmentation lift, rigid fit), before the grasp rule
 H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21)"
 H1R = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32)"
 H1R7 = ("hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32), "
-        "grasp radius 7 cm (session 33)")
+        "grasp radius 7 cm, an open hand over a grasp point closes (session 33)")
 S1 = "ViT-T (session 25's + DAgger rounds 13–16 at j = 0, near-target pairs ×4, session 26)"
 S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
@@ -287,10 +287,10 @@ def summary(rows):
             gain("with − without"))
     compare("ltm-h_oracle_radius4", "ltm-h_oracle_no-release", "LTM-H's release rule (oracle motion)",
             gain("with − without"))
-    compare("ltm-h_motion", "ltm-h_motion_radius4", "LTM-H's grasp radius 7 cm against 4 cm (fast System 2)",
-            gain("7 − 4 cm"))
-    compare("ltm-h_oracle", "ltm-h_oracle_radius4", "LTM-H's grasp radius 7 cm against 4 cm (oracle motion)",
-            gain("7 − 4 cm"))
+    compare("ltm-h_motion", "ltm-h_motion_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
+            "over a grasp point) against session 32's (fast System 2)", gain("new − old"))
+    compare("ltm-h_oracle", "ltm-h_oracle_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
+            "over a grasp point) against session 32's (oracle motion)", gain("new − old"))
     compare("ltm-s_oracle_vit-small", "ltm-s_oracle", "the narrower ViT-T (3 ms) against the shipped one "
             "(LTM-S, oracle motion)", gain("narrower − shipped"))
     compare("ltm-s_motion_vit-small", "ltm-s_motion", "the narrower ViT-T (3 ms) against the shipped one "

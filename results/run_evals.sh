@@ -64,7 +64,9 @@ declare -A E=(
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
   # grid/ltm-h_{motion,oracle}_no-release are the same two LTM-H rows from before the release rule (session 32),
   # grid/ltm-h_{motion,oracle}_radius4 from before the grasp radius went from 4 to 7 cm (session 33; seeds 105-124
-  # of the 7 tasks without a free body carried over from them, seeds 100-104 replayed: the same 105 episodes),
+  # of the 7 tasks without a free body carried over from them, seeds 100-104 replayed: the same 105 episodes; the
+  # five tasks with a free body played again for the close over a grasp point, commit 95c9abc has the rows at 7 cm
+  # without it: the same 468 and 809 solved, 1 vs 1 episodes differ with the fast System 2),
   # with the same models (the shas in their logs' headers)
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
