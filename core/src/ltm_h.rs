@@ -481,6 +481,14 @@ impl LtmH {
         self.clear = false;
     }
 
+    /// `ee − point`'s height along `up` and whether `ee` is over `point` (within `grasp_reach_m`
+    /// of it horizontally).
+    fn offset_over(&self, ee: Vec3, point: Vec3) -> (f32, bool) {
+        let (off, up) = (ee - point, self.cfg.up);
+        let h = off.dot(up);
+        (h, (off - up * h).length() <= self.cfg.grasp_reach_m)
+    }
+
     /// Lifts the grid pixels whose segment satisfies `part` into `points`/`targets`.
     fn collect(&mut self, flow: &[f16], depth: &[f32], seg: &[i32], part: impl Fn(i32) -> bool) {
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
@@ -686,8 +694,7 @@ impl ActionMapper for LtmH {
         let mut grasp = None;
         if let Some(t) = grasping.as_mut() {
             let (g, up, settle) = (t.grasp, self.cfg.up, self.cfg.grasp_settle_steps);
-            let off = ee - g.point;
-            t.descending |= (off - up * off.dot(up)).length() <= self.cfg.grasp_reach_m;
+            t.descending |= self.offset_over(ee, g.point).1;
             t.plans += 1;
             // not over the grasp point yet: get there from above, clear of the object
             let above = g.point + up * self.cfg.grasp_approach_m;
@@ -709,10 +716,9 @@ impl ActionMapper for LtmH {
             // forecast shows of the fingers (about a pixel each at 64 px)
             // (over it, within grasp_reach_m, and lower than grasp_approach_m above it: where
             // the expert closes, its fingers reaching down around the object)
-            let (off, up) = (ee - h.point, self.cfg.up);
-            let over = (off - up * off.dot(up)).length() <= self.cfg.grasp_reach_m;
-            let between = (-self.cfg.grasp_reach_m..self.cfg.grasp_approach_m).contains(&off.dot(up));
-            self.clear && self.grip < 0.0 && grip < 0.0 && over && between
+            let (height, over) = self.offset_over(ee, h.point);
+            let below = (-self.cfg.grasp_reach_m..self.cfg.grasp_approach_m).contains(&height);
+            self.clear && self.grip < 0.0 && grip < 0.0 && over && below
         }) {
             let (moved_m, lift_m) = (h.displacement.length(), h.displacement.dot(self.cfg.up));
             let g = Grasp { id: h.id, point: h.point, moved_m, lift_m, ee_distance_m: h.ee_distance_m };
@@ -885,17 +891,19 @@ mod tests {
     /// A hand closed around a block: fingers 6 px, ~7.7 cm apart at 0.82 m (above
     /// `empty_gap_m`), the block beside them, its top 5 cm above the table.
     fn held_scene() -> Scene {
-        let mut s = Scene::new(1.0);
-        s.rect(HAND, (27, 36), (27, 31), 0.8);
-        s.rect(FINGER, (28, 29), (31, 34), 0.82);
-        s.rect(FINGER_R, (34, 35), (31, 34), 0.82);
+        let mut s = two_finger_scene();
         s.rect(BLOCK, (40, 44), (31, 35), 0.95);
         s
     }
 
+    /// The hand still, each finger sliding `by` towards the other (away from it when negative).
+    fn sliding_fingers(s: &Scene, cam: &Pinhole, by: f32) -> [f16; 2 * N] {
+        s.flow_parts(cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * by), (FINGER_R, -Vec3::X * by)])
+    }
+
     /// The hand still, each finger sliding 2 cm towards the other.
     fn closing_fingers(s: &Scene, cam: &Pinhole) -> [f16; 2 * N] {
-        s.flow_parts(cam, &[(HAND, Vec3::ZERO), (FINGER, Vec3::X * 0.02), (FINGER_R, -Vec3::X * 0.02)])
+        sliding_fingers(s, cam, 0.02)
     }
 
     fn act_at(m: &mut LtmH, f: &[f16], s: &Scene, ee: Vec3, j: usize) -> Act {
@@ -1231,7 +1239,7 @@ mod tests {
         let all = [HAND, FINGER, FINGER_R, BLOCK];
         // the forecast keeps everything still (it shows no closing fingers)
         let still = s.flow(&cam, &all, Vec3::ZERO);
-        let opening = s.flow_parts(&cam, &[(HAND, Vec3::ZERO), (FINGER, -Vec3::X * 0.02), (FINGER_R, Vec3::X * 0.02)]);
+        let opening = sliding_fingers(&s, &cam, -0.02);
         let plan = |m: &mut LtmH, f: &[f16], ee: Vec3| {
             m.plan(f, &s.obs(ee)).unwrap();
             *m.last_plan().unwrap()
