@@ -251,6 +251,9 @@ def main():
                          "translation loss, against 1 for the others")
     ap.add_argument("--grip-weight", type=float, default=0.5, help="weight of the grip BCE against the translation loss")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--bf16", action="store_true",
+                    help="forward passes under bf16 autocast (fast where the CPU has avx512_bf16 or amx_bf16, "
+                         "emulated and slow where it has not); weights, optimiser and EMA stay fp32")
     ap.add_argument("--ckpt-minutes", type=float, default=10.0)
     ap.add_argument("--rescan-every", type=int, default=500)
     ap.add_argument("--val", type=int, default=1024, help="held-out pairs for the metrics")
@@ -343,12 +346,14 @@ def main():
         obs, act = pool.batch(a.batch, rng)
         if a.no_motion:
             obs[:, :2] = 0
-        raw = model.raw(obs)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16):
+            raw = model.raw(obs)
+        raw = raw.float()
         trans, grip = losses(raw, act, a.huber, a.fine_weight)
         loss = trans + a.grip_weight * grip
         if teacher is not None:
-            with torch.no_grad():
-                t_raw = teacher.raw(obs)
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16):
+                t_raw = teacher.raw(obs).float()
             d_trans, d_grip = distil_loss(raw, t_raw, act, a.huber, a.fine_weight)
             d = d_trans + a.grip_weight * d_grip
             loss = loss + a.distil_weight * d
