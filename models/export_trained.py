@@ -320,7 +320,7 @@ def export_vit(a, out, rng, s, ck):
         f"- parameters: {N.n_params(vit):,}; FLOPs per call: {f / 1e9:.3f} GFLOP; patch {c['patch']}, width {c['dim']}, "
         f"{c['depth']} layers, {c['heads']} heads; output tanh of [dx, dy, dz] and tanh(z/2) of the grip logit z",
         f"- training (`models/train_vit.py`): {ck['iter']} iterations, batch {ta['batch']}, lr {ta['lr']} (cosine cool-down "
-        f"over the last {ta['cooldown']:g} of {ta['iters']}), fp32, EMA {ta['ema']} (exported); Huber (delta "
+        f"over the last {ta['cooldown']:g} of {ta['iters']}), {'bf16 autocast' if ta.get('bf16') else 'fp32'}, EMA {ta['ema']} (exported); Huber (delta "
         f"{ta['huber']}) on dx, dy, dz and {ta['grip_weight']} x BCE on the grip class; input "
         f"[{vit_motion_input(ta)}, x_i, x_(i+j)], j a frame of the k-step window; target the expert's action at x_(i+j) (in a relabelled episode "
         "the shadow expert's, with its motion from the visited x_i)",

@@ -48,10 +48,11 @@ S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
-S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
-            "own, session 30)")
-S1_SMALL_S28 = ("narrower ViT-T of session 28 (width 128, 4 layers; session 27's from scratch, distilled from "
-                "session 26's)")
+S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 33's 46,500 + 20,500 iterations on fresh expert "
+            "episodes and DAgger rounds 40–51 of its own, "
+            "session 34)")
+S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
+                "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
@@ -72,8 +73,8 @@ ROWS = [
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small", "LTM-S, fast System 2, the narrower ViT-T", "motion, as `ltm-h_motion`", S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-small-s28", "LTM-S, fast System 2, session 28's narrower ViT-T", "motion, as `ltm-h_motion`",
-     S1_SMALL_S28, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", "motion, as `ltm-h_motion`",
+     S1_SMALL_S30, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
@@ -94,8 +95,8 @@ ROWS = [
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-small", "LTM-S, oracle motion, the narrower ViT-T", "exact motion of the expert's next k steps",
      S1_SMALL, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
-    ("ltm-s_oracle_vit-small-s28", "LTM-S, oracle motion, session 28's narrower ViT-T",
-     "exact motion of the expert's next k steps", S1_SMALL_S28, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-small-s30", "LTM-S, oracle motion, session 30's narrower ViT-T",
+     "exact motion of the expert's next k steps", S1_SMALL_S30, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s25", "LTM-S, oracle motion, session 25's ViT-T", "exact motion of the expert's next k steps",
      S1_S25, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s24", "LTM-S, oracle motion, session 24's ViT-T", "exact motion of the expert's next k steps",
@@ -295,10 +296,10 @@ def summary(rows):
             "(LTM-S, oracle motion)", gain("narrower − shipped"))
     compare("ltm-s_motion_vit-small", "ltm-s_motion", "the narrower ViT-T (3 ms) against the shipped one "
             "(LTM-S, fast System 2)", gain("narrower − shipped"))
-    compare("ltm-s_oracle_vit-small", "ltm-s_oracle_vit-small-s28", "the narrower ViT-T of session 30 against "
-            "session 28's (LTM-S, oracle motion)", gain("new − previous"))
-    compare("ltm-s_motion_vit-small", "ltm-s_motion_vit-small-s28", "the narrower ViT-T of session 30 against "
-            "session 28's (LTM-S, fast System 2)", gain("new − previous"))
+    compare("ltm-s_oracle_vit-small", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
+            "session 30's (LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_motion_vit-small", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
+            "session 30's (LTM-S, fast System 2)", gain("new − previous"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
             "(LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_motion", "ltm-s_motion_vit-s25", "the ViT-T of session 26 against session 25's "

@@ -73,8 +73,9 @@ declare -A E=(
   [grid/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 100..125"
   # grid/ltm-s_oracle_vit-prev is the same row of the ViT-T shipped until session 18; its file is in git
   # (`git show bdf1f0e:models/trained/system1_vit64.onnx`), its sha256 in the row's log header
-  # the narrower ViT-T (width 128, 4 layers, session 30), manifest variant vit-small; grid/ltm-s_*_vit-small-s28 are
-  # the same rows of session 28's (`git show 3cf3c47:models/trained/system1_vit64_small.onnx`, its sha256 in the rows' logs)
+  # the narrower ViT-T (width 128, 4 layers, session 34), manifest variant vit-small; grid/ltm-s_*_vit-small-s30 are
+  # the same rows of session 30's (`git show 4270a76:models/trained/system1_vit64_small.onnx`, its sha256 in the rows' logs;
+  # session 28's rows: `git show 4270a76:results/grid/ltm-s_oracle_vit-small-s28.md`)
   [grid/ltm-s_oracle_vit-small]="--policy ltm-s --system1 vit-small --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-s_motion_vit-small]="--policy ltm-s --system1 vit-small --model motion $ALL --seeds 100..125"
   [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"
