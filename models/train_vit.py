@@ -333,6 +333,9 @@ def main():
         print(f"checkpoint at {it}: " + ", ".join(f"{k} {v:.4f}" for k, v in rec.items() if k not in ("iter",)),
               flush=True)
 
+    def bf16():  # the forward passes' autocast (a no-op without --bf16)
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16)
+
     wall0 = next((r["wall_s"] for r in reversed(log) if "wall_s" in r), 0.0)
     t_start = last_ck = t_rate = time.time()
     seen, it = 0, start
@@ -346,13 +349,12 @@ def main():
         obs, act = pool.batch(a.batch, rng)
         if a.no_motion:
             obs[:, :2] = 0
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16):
-            raw = model.raw(obs)
-        raw = raw.float()
+        with bf16():
+            raw = model.raw(obs).float()
         trans, grip = losses(raw, act, a.huber, a.fine_weight)
         loss = trans + a.grip_weight * grip
         if teacher is not None:
-            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16):
+            with torch.no_grad(), bf16():
                 t_raw = teacher.raw(obs).float()
             d_trans, d_grip = distil_loss(raw, t_raw, act, a.huber, a.fine_weight)
             d = d_trans + a.grip_weight * d_grip

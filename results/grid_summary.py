@@ -48,9 +48,8 @@ S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
-S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 33's 46,500 + 20,500 iterations on fresh expert "
-            "episodes and DAgger rounds 40–51 of its own, "
-            "session 34)")
+S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 33's 46,500 + 20,500 iterations "
+            "on fresh expert episodes and DAgger rounds 40–51 of its own, session 34)")
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
