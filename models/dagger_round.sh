@@ -12,7 +12,8 @@
 #
 # Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN (a
 # second call for round N with another checkpoint is refused). Prints the round's solved count.
-# Never give it the validation seeds 50-57 or the grid seeds 100-124.
+# Never give it the validation seeds 50-57 or the grid seeds 100-124. The checkpoint is exported
+# over a copy of models/trained as the manifest's `vit` entry, so the episodes name `--system1 vit`.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 [ $# -eq 3 ] || [ $# -eq 4 ] || { echo "usage: $0 N CHECKPOINT FIRST_SEED [oracle|motion]" >&2; exit 2; }
@@ -43,7 +44,7 @@ for c in 0 3; do
   s=$((first + c)) e=$((first + c + 3))
   [ -f "$dir/eps_$s.packed" ] && continue
   rm -rf "$dir/eps_$s"
-  "$host" sim record --policy ltm-s --model "$motion" --models "$models" --seeds "$s..$e" --frame-stride 2 \
+  "$host" sim record --policy ltm-s --system1 vit --model "$motion" --models "$models" --seeds "$s..$e" --frame-stride 2 \
     --out "$dir/eps_$s" > "$dir/eps_$s.log" 2>&1
   "$py" "$here/shard_data.py" --system1 --data "$dir/eps_$s" --out "$here/data/s1/dagger$n" --delete-episodes \
     >> "$dir/eps_$s.log" 2>&1

@@ -43,12 +43,13 @@ H1G = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session
 H1R = "hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32)"
 H1R7 = ("hand-crafted (depth + segmentation lift, rigid fit) + grasp rule (session 21) + release rule (session 32), "
         "grasp radius 7 cm, an open hand over a grasp point closes (session 33)")
-S1 = "ViT-T (session 25's + DAgger rounds 13–16 at j = 0, near-target pairs ×4, session 26)"
+S1 = ("wide ViT-T (`--system1 vit`: width 192, 6 layers; session 25's + DAgger rounds 13–16 at j = 0, near-target "
+      "pairs ×4, session 26; the default until session 34)")
 S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
-S1_SMALL = ("narrower ViT-T (`--system1 vit-small`: width 128, 4 layers; session 33's 46,500 + 20,500 iterations "
+S1_SMALL = ("narrower ViT-T (`vit-small`, the default since session 35: width 128, 4 layers; session 33's 46,500 + 20,500 iterations "
             "on fresh expert episodes and DAgger rounds 40–51 of its own, session 34)")
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
@@ -66,11 +67,11 @@ ROWS = [
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1,
+    ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1_SMALL,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-wide", "LTM-S, fast System 2, the wide ViT-T", "motion, as `ltm-h_motion`", S1,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
-     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-small", "LTM-S, fast System 2, the narrower ViT-T", "motion, as `ltm-h_motion`", S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", "motion, as `ltm-h_motion`",
      S1_SMALL_S30, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
@@ -90,10 +91,10 @@ ROWS = [
      H1R, "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-h_oracle_no-release", "LTM-H, oracle motion, before the release rule",
      "exact motion of the expert's next k steps", H1G, "ltm-h model=oracle steps=0 prev-flow=zero k=10"),
-    ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1,
+    ("ltm-s_oracle", "LTM-S, oracle motion", "exact motion of the expert's next k steps", S1_SMALL,
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
-    ("ltm-s_oracle_vit-small", "LTM-S, oracle motion, the narrower ViT-T", "exact motion of the expert's next k steps",
-     S1_SMALL, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-wide", "LTM-S, oracle motion, the wide ViT-T", "exact motion of the expert's next k steps",
+     S1, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-small-s30", "LTM-S, oracle motion, session 30's narrower ViT-T",
      "exact motion of the expert's next k steps", S1_SMALL_S30, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s25", "LTM-S, oracle motion, session 25's ViT-T", "exact motion of the expert's next k steps",
@@ -227,7 +228,8 @@ def summary(rows):
             "rows played, how many each solves that the other does not, and the exact two-sided sign test p on "
             "those; p ≥ 0.05 means the difference is within chance.", ""]
 
-    for name, label, goal in (("ltm-s_motion", "LTM-S (fast System 2)", 60), ("ltm-s_student", "LTM-S (student)", 60),
+    for name, label, goal in (("ltm-s_oracle", "LTM-S (oracle motion)", 85), ("ltm-s_motion", "LTM-S (fast System 2)", 60),
+                              ("ltm-s_student", "LTM-S (student)", 60),
                               ("ltm-h_motion", "LTM-H (fast System 2)", 50),
                               ("ltm-h_student", "LTM-H (student)", 50)):
         r = rows[name]
@@ -291,17 +293,17 @@ def summary(rows):
             "over a grasp point) against session 32's (fast System 2)", gain("new − old"))
     compare("ltm-h_oracle", "ltm-h_oracle_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
             "over a grasp point) against session 32's (oracle motion)", gain("new − old"))
-    compare("ltm-s_oracle_vit-small", "ltm-s_oracle", "the narrower ViT-T (3 ms) against the shipped one "
-            "(LTM-S, oracle motion)", gain("narrower − shipped"))
-    compare("ltm-s_motion_vit-small", "ltm-s_motion", "the narrower ViT-T (3 ms) against the shipped one "
-            "(LTM-S, fast System 2)", gain("narrower − shipped"))
-    compare("ltm-s_oracle_vit-small", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-wide", "the narrower ViT-T (the default) against the wide one "
+            "(LTM-S, oracle motion)", gain("narrower − wide"))
+    compare("ltm-s_motion", "ltm-s_motion_vit-wide", "the narrower ViT-T (the default) against the wide one "
+            "(LTM-S, fast System 2)", gain("narrower − wide"))
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
             "session 30's (LTM-S, oracle motion)", gain("new − previous"))
-    compare("ltm-s_motion_vit-small", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
+    compare("ltm-s_motion", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
             "session 30's (LTM-S, fast System 2)", gain("new − previous"))
-    compare("ltm-s_oracle", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
+    compare("ltm-s_oracle_vit-wide", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
             "(LTM-S, oracle motion)", gain("new − previous"))
-    compare("ltm-s_motion", "ltm-s_motion_vit-s25", "the ViT-T of session 26 against session 25's "
+    compare("ltm-s_motion_vit-wide", "ltm-s_motion_vit-s25", "the ViT-T of session 26 against session 25's "
             "(LTM-S, fast System 2)", gain("new − previous"))
     compare("ltm-s_oracle_vit-s25", "ltm-s_oracle_vit-s24", "the ViT-T of session 25 against session 24's "
             "(LTM-S, oracle motion)", gain("new − previous"))

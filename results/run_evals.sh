@@ -69,15 +69,16 @@ declare -A E=(
   # without it: the same 468 and 809 solved, 1 vs 1 episodes differ with the fast System 2),
   # with the same models (the shas in their logs' headers)
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
+  # LTM-S with the default System 1 (the narrower ViT-T, manifest variant vit-small, since session 35); every row's
+  # log header names the System-1 file and its sha256. grid/ltm-s_*_vit-small-s30 are the same rows of session 30's
+  # (`git show 4270a76:models/trained/system1_vit64_small.onnx`; session 28's rows: `git show
+  # 4270a76:results/grid/ltm-s_oracle_vit-small-s28.md`); grid/ltm-s_oracle_vit-prev is the same row of the ViT-T
+  # shipped until session 18 (`git show bdf1f0e:models/trained/system1_vit64.onnx`)
   [grid/ltm-s_oracle]="--policy ltm-s --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-s_motion]="--policy ltm-s --model motion $ALL --seeds 100..125"
-  # grid/ltm-s_oracle_vit-prev is the same row of the ViT-T shipped until session 18; its file is in git
-  # (`git show bdf1f0e:models/trained/system1_vit64.onnx`), its sha256 in the row's log header
-  # the narrower ViT-T (width 128, 4 layers, session 34), manifest variant vit-small; grid/ltm-s_*_vit-small-s30 are
-  # the same rows of session 30's (`git show 4270a76:models/trained/system1_vit64_small.onnx`, its sha256 in the rows' logs;
-  # session 28's rows: `git show 4270a76:results/grid/ltm-s_oracle_vit-small-s28.md`)
-  [grid/ltm-s_oracle_vit-small]="--policy ltm-s --system1 vit-small --model oracle --prev-flow zero $ALL --seeds 100..125"
-  [grid/ltm-s_motion_vit-small]="--policy ltm-s --system1 vit-small --model motion $ALL --seeds 100..125"
+  # the wide ViT-T (width 192, 6 layers, session 26; the default until session 34), manifest variant vit
+  [grid/ltm-s_oracle_vit-wide]="--policy ltm-s --system1 vit --model oracle --prev-flow zero $ALL --seeds 100..125"
+  [grid/ltm-s_motion_vit-wide]="--policy ltm-s --system1 vit --model motion $ALL --seeds 100..125"
   [grid/ltm-planar_oracle]="--policy ltm-planar --model oracle --prev-flow zero --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/ltm-planar_motion]="--policy ltm-planar --model motion --tasks $PLANAR --cameras all --seeds 100..125"
   [grid/sys1-only]="--policy sys1-only $ALL --seeds 100..125"

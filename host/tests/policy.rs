@@ -68,15 +68,23 @@ fn a_model_that_is_not_in_the_manifest_is_refused() {
 }
 
 #[test]
-fn the_int8_weight_vit_is_the_one_chosen_and_acts_like_the_fp32_one() {
-    let mut a = args(2, PrevMotionSource::Zero);
-    let (fp32, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
-    a.model.system1 = "vit-quant".into();
-    let (int8w, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
-    assert_ne!(fp32, int8w, "--system1 vit-quant ran the fp32 file");
-    let d = fp32.iter().flatten().zip(int8w.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
-    println!("first 5 actions, int8w vs fp32: max abs diff {d:.4}");
-    assert!(d < 0.05, "int8 weights moved an action by {d}");
+fn each_int8_weight_vit_is_the_one_chosen_and_acts_like_its_fp32_one() {
+    let default = args(2, PrevMotionSource::Zero);
+    assert_eq!(default.model.system1, "vit-small", "the default System 1");
+    let mut seen = vec![];
+    for (fp32_variant, int8_variant) in [("vit-small", "vit-small-quant"), ("vit", "vit-quant")] {
+        let mut a = default.clone();
+        a.model.system1 = fp32_variant.into();
+        let (fp32, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
+        a.model.system1 = int8_variant.into();
+        let (int8w, _) = actions(Variant::LtmS, &a, Task::DrawerOpen, 3, 5);
+        assert_ne!(fp32, int8w, "--system1 {int8_variant} ran the fp32 file");
+        let d = fp32.iter().flatten().zip(int8w.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        println!("{int8_variant}: first 5 actions, int8w vs fp32: max abs diff {d:.4}");
+        assert!(d < 0.05, "int8 weights of {fp32_variant} moved an action by {d}");
+        seen.push(fp32);
+    }
+    assert_ne!(seen[0], seen[1], "--system1 vit-small and vit ran the same file");
 }
 
 #[test]

@@ -199,7 +199,7 @@ impl Manifest {
         Ok(e)
     }
 
-    /// The System-1 ViT-T of `variant` (`vit`, `vit-quant`) at `size`, checked against the
+    /// The System-1 ViT-T of `variant` (`vit-small`, `vit`, `vit-quant`, …) at `size`, checked against the
     /// core's contract.
     pub fn system1(&self, variant: &str, size: usize) -> Result<ModelEntry> {
         let e = self.find("system1", Some(variant), size)?;

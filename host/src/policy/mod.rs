@@ -129,9 +129,11 @@ pub struct ModelArgs {
     /// DAgger teacher, which recovers from states the expert never visits).
     #[arg(long, default_value = "motion")]
     pub model: String,
-    /// System-1 ViT-T (ltm-s, sys1-only): a `variant` from the manifest (vit: fp32 weights;
-    /// vit-quant: int8 weights, f32 compute).
-    #[arg(long, default_value = "vit")]
+    /// System-1 ViT-T (ltm-s, sys1-only): a `variant` from the manifest (vit-small: the
+    /// narrower ViT-T, width 128, 4 layers, the default since session 35; vit: the wide one,
+    /// width 192, 6 layers; `-quant`: int8 weights, f32 compute; vit-no-motion: trained
+    /// without motion).
+    #[arg(long, default_value = "vit-small")]
     pub system1: String,
     /// DDIM steps; default: the step count the manifest gives the model.
     #[arg(long)]
