@@ -1,14 +1,29 @@
 """The training-loop pieces the training and distillation scripts share."""
 import json
 import math
+import mmap
 import pathlib
 
+import numpy as np
 import torch
 
 
 def cosine_lr(base, it, iters, warmup):
     """Linear warm-up over `warmup` iterations, then cosine decay to 0 at `iters`."""
     return base * min(1.0, (it + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * it / iters))
+
+
+def load_random_access(path):
+    """`np.load(path, mmap_mode="r")` for a sampler that reads a few frames at random: the mapping
+    is advised MADV_RANDOM, so a page fault reads the pages it needs and not the kernel's readahead
+    window around them. Without it, shards larger than the page cache are read from disk tens of
+    times over (measured in session 35: 344 MB/s of disk reads for ~7 MB/s of frames, training at
+    less than half its speed)."""
+    a = np.load(path, mmap_mode="r")
+    m = getattr(a, "_mmap", None)
+    if m is not None and hasattr(mmap, "MADV_RANDOM"):
+        m.madvise(mmap.MADV_RANDOM)
+    return a
 
 
 def shard_roots(roots):

@@ -63,7 +63,7 @@ class ShardPool:
                 m = json.loads((d / "meta.json").read_text())
                 if abs(m["motion_range"] - C.MOTION_RANGE) > 1e-6:
                     raise SystemExit(f"{d}: motion_range {m['motion_range']} != contract {C.MOTION_RANGE}")
-                s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in ("rgb", "target", "prev", "grip", "task")}
+                s = {k: T.load_random_access(d / f"{k}.npy") for k in ("rgb", "target", "prev", "grip", "task")}
                 s["meta"] = m
                 # an episode's first forecast: no previous motion (zero), the least-informed state
                 n = len(s["task"])

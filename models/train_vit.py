@@ -81,7 +81,7 @@ class FramePool:
                     raise SystemExit(f"{d}: k_frames {m['k_frames']} != {self.k_frames} of the other shards")
                 self.k_frames = m["k_frames"]
                 keys = self.KEYS + (self.SEEN if m.get("seen") else ())
-                s = {k: np.load(d / f"{k}.npy", mmap_mode="r") for k in keys}
+                s = {k: T.load_random_access(d / f"{k}.npy") for k in keys}
                 s["meta"] = m
                 # small per-frame arrays in memory: the sampler reads them every pair
                 for k in ("step", "episode", "act_start", "ep_start"):
