@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # session 35: DAgger rounds back to back, each acted by the training run's latest checkpoint (copied to iterN.pt).
 # even rounds act with the fast System 2 (motion), odd ones with oracle motion.
-# usage: rounds.sh FIRST_ROUND LAST_ROUND FIRST_SEED   (seeds advance by 6 a round); log: data/s35/rounds.log
+# usage: [RUN=runs/vit_s35b] rounds.sh FIRST_ROUND LAST_ROUND FIRST_SEED   (seeds advance by 6 a round); log: data/s35/rounds.log
 # stop after the current round: touch data/s35/STOP_ROUNDS
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-n=$1 last=$2 seed=$3 run=runs/vit_s35
+n=$1 last=$2 seed=$3 run=${RUN:-runs/vit_s35}
 while (( n <= last )); do
   [ -f data/s35/STOP_ROUNDS ] && { echo "stopped before round $n" >> data/s35/rounds.log; exit 0; }
   it=$(.venv/bin/python -c "import torch; print(torch.load('$run/ckpt.pt', map_location='cpu', weights_only=False)['iter'])")
