@@ -13,7 +13,8 @@
 # Resumable: a chunk already packed is skipped; the export is kept in models/data/dagger_rN (a
 # second call for round N with another checkpoint is refused). Prints the round's solved count.
 # Never give it the validation seeds 50-57 or the grid seeds 100-124. The checkpoint is exported
-# over a copy of models/trained as the manifest's `vit` entry, so the episodes name `--system1 vit`.
+# over a copy of models/trained as the manifest's `vit` entry (export_vit_copy.sh), so the episodes
+# name `--system1 vit`.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 [ $# -eq 3 ] || [ $# -eq 4 ] || { echo "usage: $0 N CHECKPOINT FIRST_SEED [oracle|motion]" >&2; exit 2; }
@@ -27,19 +28,11 @@ host="$here/../target/release/host" py="$here/.venv/bin/python"
 [ -x "$host" ] || { echo "build the host first: cargo build --release -p ltm-host --bin host" >&2; exit 1; }
 dir="$here/data/dagger_r$n" models="$here/data/dagger_r$n/model"
 mkdir -p "$dir"
-if [ -f "$models/.exported" ] && [ "$(cat "$models/.exported")" != "$ckpt" ]; then
-  echo "round $n was exported from $(cat "$models/.exported"), not $ckpt (remove $dir to start it over)" >&2; exit 1
-fi
+bash "$here/export_vit_copy.sh" "$ckpt" "$models" "$dir/export.log" || { echo "round $n: remove $dir to start it over" >&2; exit 1; }
 if [ -f "$dir/.motion" ] && [ "$(cat "$dir/.motion")" != "$motion" ]; then
   echo "round $n was recorded with $(cat "$dir/.motion") motion, not $motion (remove $dir to start it over)" >&2; exit 1
 fi
 echo "$motion" > "$dir/.motion"
-if [ ! -f "$models/.exported" ]; then
-  rm -rf "$models"
-  cp -r "$here/trained" "$models"
-  "$py" "$here/export_trained.py" --system1 "$ckpt" --out "$models" > "$dir/export.log" 2>&1
-  echo "$ckpt" > "$models/.exported"
-fi
 for c in 0 3; do
   s=$((first + c)) e=$((first + c + 3))
   [ -f "$dir/eps_$s.packed" ] && continue

@@ -7,11 +7,7 @@ cd "$(dirname "$0")/../.."
 for it in "$@"; do
   run=${RUN:-runs/vit_s35} tag=${TAG:-iter}$it
   ck=$run/iter$it.pt dir=data/s35/exp_$tag
-  if [ ! -f "$dir/.exported" ]; then
-    rm -rf "$dir"; cp -r trained "$dir"
-    .venv/bin/python export_trained.py --system1 "$ck" --out "$dir" > "$dir.export.log" 2>&1
-    echo "$ck" > "$dir/.exported"
-  fi
+  bash export_vit_copy.sh "$ck" "$dir" "$dir.export.log"
   mkdir -p ../results/val/vit_s35/picks
   ../target/release/host eval --threads 1 --policy ltm-s --system1 vit --model motion --models "$dir" \
     --tasks pick-blue,pick-red --cameras all --seeds 50..58 --log ../results/val/vit_s35/picks/$tag.jsonl \

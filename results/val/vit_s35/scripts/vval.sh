@@ -6,12 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ckpt=$1 tag=$2 th=${3:-1} dir=data/s35/exp_$2 mode=${MODE:-oracle}
-if [ ! -f "$dir/.exported" ]; then
-  rm -rf "$dir"; cp -r trained "$dir"
-  .venv/bin/python export_trained.py --system1 "$ckpt" --out "$dir" > "$dir.export.log" 2>&1
-  echo "$ckpt" > "$dir/.exported"
-fi
-[ "$(cat "$dir/.exported")" = "$ckpt" ] || { echo "$dir was exported from $(cat "$dir/.exported"), not $ckpt" >&2; exit 1; }
+bash export_vit_copy.sh "$ckpt" "$dir" "$dir.export.log"
 case $mode in
   oracle) flags=(--model oracle --prev-flow zero) out=$tag ;;
   motion) flags=(--model motion) out=${tag}_motion ;;
