@@ -56,10 +56,13 @@ class FramePool:
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
     SEEN = ("seen_flow", "seen_rgb", "seen_j")
 
-    def __init__(self, roots, seen_prob=0.0, relabelled_j0=False):
+    def __init__(self, roots, seen_prob=0.0, relabelled_j0=False, drop_never_closed=(), drop_before_seed=None):
         self.roots = T.shard_roots(roots)
         self.seen_prob = seen_prob
         self.relabelled_j0 = relabelled_j0
+        self.drop_never_closed = frozenset(drop_never_closed)
+        self.drop_before_seed = drop_before_seed
+        self.dropped = 0
         self.shards, self.names, self.weights = [], set(), []
         self.k_frames = None
         self.rescan()
@@ -82,27 +85,53 @@ class FramePool:
                 self.k_frames = m["k_frames"]
                 keys = self.KEYS + (self.SEEN if m.get("seen") else ())
                 s = {k: T.load_random_access(d / f"{k}.npy") for k in keys}
-                s["meta"] = m
+                s["meta"], s["path"] = m, d
                 # small per-frame arrays in memory: the sampler reads them every pair
                 for k in ("step", "episode", "act_start", "ep_start"):
                     s[k] = np.asarray(s[k])
                 n_act = np.diff(np.append(s["act_start"], len(s["actions"])))
                 ep_end = np.append(s["ep_start"][1:], len(s["step"]))
                 s["ep_end"], s["n_act"] = ep_end, n_act
+                s["keep"] = self.kept_episodes(s, m)
+                self.dropped += int((~s["keep"]).sum())
+                s["n_kept"] = int((ep_end - s["ep_start"])[s["keep"]].sum())
                 self.shards.append(s)
                 self.weights.append(weight)
                 self.names.add(d.name)
                 added += 1
-        self.sizes = np.array([len(s["step"]) for s in self.shards])
+        self.sizes = np.array([s["n_kept"] for s in self.shards])
         return added
+
+    def kept_episodes(self, s, m):
+        """Per episode of shard s (meta m): False for a relabelled episode of a task in
+        `drop_never_closed` whose labels never close the hand. The pick teacher's phases wait for
+        its own progress (`Expert::teacher` before session 36): beside a policy that grasps
+        without passing its waypoints it says "open, go above the block" to the end, even while the
+        policy lifts the block (97 of 100 solved pick episodes of rounds 64, 66, 68). With
+        `drop_before_seed`, only episodes of lower seeds (those relabelled before the fix)."""
+        keep = np.ones(len(s["ep_start"]), dtype=bool)
+        if not self.drop_never_closed or not any(m["relabelled"]):
+            return keep
+        names = m["task_names"]
+        task = np.load(s["path"] / "ep_task.npy")
+        # an episode's seed is the last component of its recorded path (task/camera/SEED)
+        seed = [int(pathlib.PurePath(p).name) for p in m["episodes"]] if self.drop_before_seed is not None else None
+        for e in range(len(keep)):
+            if seed is not None and seed[e] >= self.drop_before_seed:
+                continue
+            if m["relabelled"][e] and names[task[e]] in self.drop_never_closed:
+                a0 = int(s["act_start"][e])
+                keep[e] = bool((np.asarray(s["actions"][a0:a0 + int(s["n_act"][e]), 3]) > 0).any())
+        return keep
 
     def describe(self):
         eps = sum(len(s["meta"]["episodes"]) for s in self.shards)
         relab = sum(sum(s["meta"]["relabelled"]) for s in self.shards)
         seeds = sorted({x for s in self.shards for x in s["meta"]["seeds"]})
         span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
-        seen = sum(len(s["step"]) for s in self.shards if "seen_flow" in s)
-        return (f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled), {int(self.sizes.sum())} frames "
+        seen = sum(s["n_kept"] for s in self.shards if "seen_flow" in s)
+        drop = f", {self.dropped} never-closed relabelled episodes left out" if self.drop_never_closed else ""
+        return (f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled{drop}), {int(self.sizes.sum())} frames "
                 f"({seen} with the forecast System 1 saw), {span}")
 
     def pair(self, s, rng):
@@ -110,6 +139,8 @@ class FramePool:
         while True:
             i = int(rng.integers(len(s["step"])))
             e = int(s["episode"][i])
+            if not s["keep"][e]:
+                continue
             j = 0 if self.relabelled_j0 and s["meta"]["relabelled"][e] else int(rng.integers(self.k_frames))
             ij = i + j
             if ij < s["ep_end"][e] and s["step"][ij] < s["n_act"][e]:
@@ -120,7 +151,7 @@ class FramePool:
         while True:
             t = int(rng.integers(len(s["step"])))
             e = int(s["episode"][t])
-            if s["step"][t] < s["n_act"][e]:
+            if s["keep"][e] and s["step"][t] < s["n_act"][e]:
                 return t, int(s["act_start"][e] + s["step"][t])
 
     def batch(self, n, rng):
@@ -269,6 +300,11 @@ def main():
     ap.add_argument("--seen-prob", type=float, default=0.0,
                     help="in shards that kept what System 1 saw (a DAgger recording of a policy with a System 2), "
                          "the share of pairs whose motion is that forecast instead of the expert's exact motion")
+    ap.add_argument("--drop-never-closed", default="",
+                    help="comma-separated tasks (e.g. the picks) whose relabelled episodes are left out where their "
+                         "labels never close the hand (FramePool.kept_episodes)")
+    ap.add_argument("--drop-before-seed", type=int, default=None,
+                    help="--drop-never-closed only for episodes of seeds below this (relabelled before the fix)")
     ap.add_argument("--distil", default=None,
                     help="a train_vit.py checkpoint whose outputs on the same inputs are a second target")
     ap.add_argument("--distil-weight", type=float, default=1.0, help="weight of the --distil loss against the labels'")
@@ -281,7 +317,9 @@ def main():
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    pool, val_pool = FramePool(a.shards, a.seen_prob, a.relabelled_j0), FramePool(a.val_shards)
+    pool = FramePool(a.shards, a.seen_prob, a.relabelled_j0, [t for t in a.drop_never_closed.split(",") if t],
+                     a.drop_before_seed)
+    val_pool = FramePool(a.val_shards)
     if val_pool.k_frames != pool.k_frames:
         raise SystemExit(f"--val-shards k_frames {val_pool.k_frames} != --shards {pool.k_frames}")
     print(f"train: {pool.describe()}\nval:   {val_pool.describe()}", flush=True)

@@ -23,6 +23,11 @@ const TRAVEL_Z: f64 = 0.2;
 const TEACH_NEAR: f64 = 0.05;
 /// Below this fingertip height a teacher's approach counts as low (m).
 const TEACH_LOW_Z: f64 = TRAVEL_Z - 0.05;
+/// Finger travel (m per finger, [`crate::arm::FINGER_OPEN`] open) of a hand closed on a 4 cm block
+/// (about 0.018): between these a teacher of a pick whose block is at the fingertips counts it
+/// as grasped.
+const TEACH_GRIP_MIN: f64 = 0.008;
+const TEACH_GRIP_MAX: f64 = 0.03;
 
 fn toward(ee: [f64; 3], goal: [f64; 3], grip: f32) -> [f32; 4] {
     let a = |i: usize| ((goal[i] - ee[i]) * GAIN).clamp(-1.0, 1.0) as f32;
@@ -55,12 +60,14 @@ pub struct Expert {
     phase: u8,
     timer: u32,
     teacher: bool,
+    /// Grasps closed so far (pick tasks).
+    grasps: u32,
 }
 
 impl Expert {
     /// The expert for `task`, at its first phase.
     pub fn new(task: Task) -> Self {
-        Expert { task, phase: 0, timer: 0, teacher: false }
+        Expert { task, phase: 0, timer: 0, teacher: false, grasps: 0 }
     }
 
     /// The expert for `task` as a DAgger teacher: where the hand of the policy it shadows is
@@ -68,6 +75,10 @@ impl Expert {
     /// descends instead of rising to the travel height first (which is what [`Expert::new`]
     /// says from there, since it has not yet reached the start itself); where that hand strays
     /// from the start or slips off the handle it was on, it approaches again.
+    /// In the picks, where that hand holds the block it lifts (and carries) it, and where the
+    /// open hand is over the block below the approach waypoint it descends from there: the
+    /// expert, whose phases wait for its own waypoints, says "open, go above the block" to the
+    /// end of such an episode.
     pub fn teacher(task: Task) -> Self {
         Expert { teacher: true, ..Expert::new(task) }
     }
@@ -270,6 +281,22 @@ impl Expert {
         let b = env.body_pos(object)?;
         let grasp = [b[0], b[1], b[2] - 0.012];
         let held = dist(b, [ee[0], ee[1], ee[2] + 0.012]) < 0.03;
+        if self.teacher && self.phase <= 1 {
+            let opening = env.finger_opening();
+            if held && opening > TEACH_GRIP_MIN && opening < TEACH_GRIP_MAX {
+                // the policy it shadows holds the block, reached without the waypoints: lift it
+                self.go(3);
+            } else if self.phase == 0
+                && self.grasps == 0
+                && dist_xy(ee, grasp) < 0.008
+                && ee[2] > grasp[2]
+                && ee[2] < b[2] + 0.09 - 0.03
+            {
+                // lined up over the block below the waypoint before any grasp: descend from here
+                // (after a missed grasp the expert rises to the waypoint again, and so does it)
+                self.go(1);
+            }
+        }
         match self.phase {
             0 => {
                 let above = [b[0], b[1], b[2] + 0.09];
@@ -280,6 +307,7 @@ impl Expert {
             }
             1 => {
                 if dist(ee, grasp) < 0.007 {
+                    self.grasps += 1;
                     self.go(2);
                 } else if dist_xy(ee, grasp) > 0.02 {
                     self.go(0);

@@ -560,6 +560,39 @@ fn the_teacher_acts_as_the_expert_on_the_experts_own_episodes() {
     }
 }
 
+/// Drives the hand of `env` straight to `goal` (not through any expert waypoint) for `steps`
+/// steps with grip `grip`, as a learned policy might.
+fn drive(env: &mut Env, goal: [f64; 3], grip: f32, steps: usize) {
+    for _ in 0..steps {
+        let ee = env.ee();
+        let a = |i: usize| ((goal[i] - ee[i]) * 25.0).clamp(-1.0, 1.0) as f32;
+        env.step([a(0), a(1), a(2), grip]);
+    }
+}
+
+/// Pick-red, seed 0: the open hand goes straight down the line over the block to 4 cm above its
+/// grasp point, below the expert's waypoint 9 cm over the block, then closes on the block there.
+/// The expert, which never reached its waypoint, says "rise, open" both times; the teacher
+/// descends, then lifts the block it holds.
+#[test]
+fn a_pick_teacher_descends_from_below_its_waypoint_and_lifts_a_grasped_block() {
+    let task = Task::PickRed;
+    let mut env = Env::new(task, 0).unwrap();
+    let b = env.body_pos("red_block").unwrap();
+    let grasp = [b[0], b[1], b[2] - 0.012];
+    drive(&mut env, [grasp[0], grasp[1], grasp[2] + 0.04], -1.0, 120);
+    let (expert, teacher) = (Expert::new(task).act(&env).unwrap(), Expert::teacher(task).act(&env).unwrap());
+    assert!(expert[2] > 0.5 && expert[3] < 0.0, "the expert rises to its waypoint, open: {expert:?}");
+    assert!(teacher[2] < -0.5 && teacher[3] < 0.0, "the teacher descends, open: {teacher:?}");
+    drive(&mut env, grasp, -1.0, 60);
+    drive(&mut env, grasp, 1.0, 40);
+    let o = env.finger_opening();
+    assert!(o > 0.008 && o < 0.03, "the hand closed on the block: finger travel {o}");
+    let (expert, teacher) = (Expert::new(task).act(&env).unwrap(), Expert::teacher(task).act(&env).unwrap());
+    assert!(expert[3] < 0.0, "the expert still says open: {expert:?}");
+    assert!(teacher[2] > 0.5 && teacher[3] > 0.0, "the teacher lifts, closed: {teacher:?}");
+}
+
 /// Drawer-open, seed 0: the hand is put low in front of the handle, 4 cm from the point the
 /// expert hooks, as a learned policy that has not quite found the hook leaves it.
 #[test]
