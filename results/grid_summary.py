@@ -49,8 +49,11 @@ S1_S25 = "ViT-T of session 25 (DAgger rounds 10–12 at j = 0)"
 S1_S24 = "ViT-T of session 24 (DAgger rounds 4–8 at j = 0)"
 S1_S18 = "ViT-T of sessions 19–23 (DAgger round 2, session 18)"
 S1_PREV = "previous ViT-T (shipped until session 18)"
-S1_SMALL = ("narrower ViT-T (`vit-small`, the default since session 35: width 128, 4 layers; session 33's 46,500 + 20,500 iterations "
-            "on fresh expert episodes and DAgger rounds 40–51 of its own, session 34)")
+S1_SMALL = ("narrower ViT-T (`vit-small`, the default since session 35: width 128, 4 layers; session 34's 67,000 + 8,500 "
+            "iterations without the old pick teacher's never-closing labels and with pick rounds 70–75 relabelled by the "
+            "fixed one, session 36)")
+S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's 46,500 + 20,500 iterations on fresh "
+                "expert episodes and DAgger rounds 40–51 of its own; the default of session 35)")
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
@@ -73,6 +76,8 @@ ROWS = [
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-small-s34", "LTM-S, fast System 2, session 34's narrower ViT-T", "motion, as `ltm-h_motion`",
+     S1_SMALL_S34, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", "motion, as `ltm-h_motion`",
      S1_SMALL_S30, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
@@ -95,6 +100,8 @@ ROWS = [
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-wide", "LTM-S, oracle motion, the wide ViT-T", "exact motion of the expert's next k steps",
      S1, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-small-s34", "LTM-S, oracle motion, session 34's narrower ViT-T",
+     "exact motion of the expert's next k steps", S1_SMALL_S34, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-small-s30", "LTM-S, oracle motion, session 30's narrower ViT-T",
      "exact motion of the expert's next k steps", S1_SMALL_S30, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-s25", "LTM-S, oracle motion, session 25's ViT-T", "exact motion of the expert's next k steps",
@@ -297,9 +304,13 @@ def summary(rows):
             "(LTM-S, oracle motion)", gain("narrower − wide"))
     compare("ltm-s_motion", "ltm-s_motion_vit-wide", "the narrower ViT-T (the default) against the wide one "
             "(LTM-S, fast System 2)", gain("narrower − wide"))
-    compare("ltm-s_oracle", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
+    compare("ltm-s_oracle", "ltm-s_oracle_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
+            "teacher) against session 34's (LTM-S, oracle motion)", gain("new − previous"))
+    compare("ltm-s_motion", "ltm-s_motion_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
+            "teacher) against session 34's (LTM-S, fast System 2)", gain("new − previous"))
+    compare("ltm-s_oracle_vit-small-s34", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
             "session 30's (LTM-S, oracle motion)", gain("new − previous"))
-    compare("ltm-s_motion", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
+    compare("ltm-s_motion_vit-small-s34", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
             "session 30's (LTM-S, fast System 2)", gain("new − previous"))
     compare("ltm-s_oracle_vit-wide", "ltm-s_oracle_vit-s25", "the ViT-T of session 26 against session 25's "
             "(LTM-S, oracle motion)", gain("new − previous"))
