@@ -54,4 +54,5 @@ for ((c = 0; c < nseeds; c += 3)); do
     >> "$dir/eps_$s.log" 2>&1
   touch "$dir/eps_$s.packed"
 done
-echo "round $n: $(cat "$dir"/eps_*.log | tr '\r' '\n' | grep -c 'written (success') of $(cat "$dir"/eps_*.log | tr '\r' '\n' | grep -c 'written (') solved"
+written=$(cat "$dir"/eps_*.log | tr '\r' '\n' | grep 'written (' || true)
+echo "round $n: $(grep -c 'written (success' <<< "$written") of $(grep -c 'written (' <<< "$written") solved"

@@ -281,6 +281,7 @@ impl Expert {
         let b = env.body_pos(object)?;
         let grasp = [b[0], b[1], b[2] - 0.012];
         let held = dist(b, [ee[0], ee[1], ee[2] + 0.012]) < 0.03;
+        let above = [b[0], b[1], b[2] + 0.09];
         if self.teacher && self.phase <= 1 {
             let opening = env.finger_opening();
             if held && opening > TEACH_GRIP_MIN && opening < TEACH_GRIP_MAX {
@@ -290,7 +291,7 @@ impl Expert {
                 && self.grasps == 0
                 && dist_xy(ee, grasp) < 0.008
                 && ee[2] > grasp[2]
-                && ee[2] < b[2] + 0.09 - 0.03
+                && ee[2] < above[2] - 0.03
             {
                 // lined up over the block below the waypoint before any grasp: descend from here
                 // (after a missed grasp the expert rises to the waypoint again, and so does it)
@@ -299,7 +300,6 @@ impl Expert {
         }
         match self.phase {
             0 => {
-                let above = [b[0], b[1], b[2] + 0.09];
                 if dist(ee, above) < 0.01 {
                     self.go(1);
                 }
