@@ -56,12 +56,23 @@ class FramePool:
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
     SEEN = ("seen_flow", "seen_rgb", "seen_j")
 
-    def __init__(self, roots, seen_prob=0.0, relabelled_j0=False, drop_never_closed=(), drop_before_seed=None):
+    # The press of each press task as (action axis, sign); push (None): a label that rises.
+    PRESS = {"button-top": (2, -1), "button-front": (1, 1), "drawer-close": (1, 1), "push": (2, None)}
+    # the steps before success that kept_episodes reads, and the step limit of an episode
+    PRESS_LAST, STEP_LIMIT = 6, 500
+
+    def __init__(self, roots, seen_prob=0.0, relabelled_j0=False, drop_never_closed=(), drop_before_seed=None,
+                 drop_pressed_back=(), pressed_back_before_seed=None):
         self.roots = T.shard_roots(roots)
         self.seen_prob = seen_prob
         self.relabelled_j0 = relabelled_j0
         self.drop_never_closed = frozenset(drop_never_closed)
         self.drop_before_seed = drop_before_seed
+        unknown = set(drop_pressed_back) - set(self.PRESS)
+        if unknown:
+            raise SystemExit(f"--drop-pressed-back: {sorted(unknown)} are not press tasks ({sorted(self.PRESS)})")
+        self.drop_pressed_back = frozenset(drop_pressed_back)
+        self.pressed_back_before_seed = pressed_back_before_seed
         self.dropped = 0
         self.shards, self.names, self.weights = [], set(), []
         self.k_frames = None
@@ -103,25 +114,39 @@ class FramePool:
         return added
 
     def kept_episodes(self, s, m):
-        """Per episode of shard s (meta m): False for a relabelled episode of a task in
-        `drop_never_closed` whose labels never close the hand. The pick teacher's phases wait for
-        its own progress (`Expert::teacher` before session 36): beside a policy that grasps
-        without passing its waypoints it says "open, go above the block" to the end, even while the
-        policy lifts the block (97 of 100 solved pick episodes of rounds 64, 66, 68). With
-        `drop_before_seed`, only episodes of lower seeds (those relabelled before the fix)."""
+        """Per episode of shard s (meta m): False for a relabelled episode whose labels the
+        DAgger teacher got wrong before it was fixed, told by the labels alone:
+
+        - of a task in `drop_never_closed` (the picks), labels that never close the hand. The pick
+          teacher's phases waited for its own waypoints (`Expert::teacher` before session 36):
+          beside a policy that grasps without passing them it said "open, go above the block" to
+          the end, even while the policy lifted the block (97 of 100 solved pick episodes of
+          rounds 64, 66, 68). With `drop_before_seed`, only episodes of lower seeds.
+        - of a task in `drop_pressed_back` (the presses, push), an episode solved before the step
+          limit whose labels in its last `PRESS_LAST` steps point against the press (push: rise).
+          The press teachers waited the same way (before session 37): beside a policy that came
+          to the button or handle another way they said "back to the approach point" while it
+          pressed (92 of 95 solved button-front episodes of the fast-System-2 rounds 48-70).
+          With `pressed_back_before_seed`, only episodes of lower seeds."""
         keep = np.ones(len(s["ep_start"]), dtype=bool)
-        if not self.drop_never_closed or not any(m["relabelled"]):
+        if not (self.drop_never_closed or self.drop_pressed_back) or not any(m["relabelled"]):
             return keep
         names = m["task_names"]
         task = np.load(s["path"] / "ep_task.npy")
         # an episode's seed is the last component of its recorded path (task/camera/SEED)
-        seed = [int(pathlib.PurePath(p).name) for p in m["episodes"]] if self.drop_before_seed is not None else None
+        seed = [int(pathlib.PurePath(p).name) for p in m["episodes"]]
         for e in range(len(keep)):
-            if seed is not None and seed[e] >= self.drop_before_seed:
+            if not m["relabelled"][e]:
                 continue
-            if m["relabelled"][e] and names[task[e]] in self.drop_never_closed:
-                a0 = int(s["act_start"][e])
-                keep[e] = bool((np.asarray(s["actions"][a0:a0 + int(s["n_act"][e]), 3]) > 0).any())
+            t = names[task[e]]
+            a0, n = int(s["act_start"][e]), int(s["n_act"][e])
+            if t in self.drop_never_closed and (self.drop_before_seed is None or seed[e] < self.drop_before_seed):
+                keep[e] = bool((np.asarray(s["actions"][a0:a0 + n, 3]) > 0).any())
+            elif (t in self.drop_pressed_back and n < self.STEP_LIMIT
+                  and (self.pressed_back_before_seed is None or seed[e] < self.pressed_back_before_seed)):
+                axis, sign = self.PRESS[t]
+                last = np.asarray(s["actions"][a0 + max(0, n - self.PRESS_LAST):a0 + n, axis])
+                keep[e] = not bool((last > 0.3).any() if sign is None else (last * sign < 0).any())
         return keep
 
     def describe(self):
@@ -130,7 +155,8 @@ class FramePool:
         seeds = sorted({x for s in self.shards for x in s["meta"]["seeds"]})
         span = f"seeds {seeds[0]}..{seeds[-1]}" if seeds else "no seeds"
         seen = sum(s["n_kept"] for s in self.shards if "seen_flow" in s)
-        drop = f", {self.dropped} never-closed relabelled episodes left out" if self.drop_never_closed else ""
+        drop = (f", {self.dropped} relabelled episodes of the old teachers left out"
+                if self.drop_never_closed or self.drop_pressed_back else "")
         return (f"{len(self.shards)} shards, {eps} episodes ({relab} relabelled{drop}), {int(self.sizes.sum())} frames "
                 f"({seen} with the forecast System 1 saw), {span}")
 
@@ -305,6 +331,12 @@ def main():
                          "labels never close the hand (FramePool.kept_episodes)")
     ap.add_argument("--drop-before-seed", type=int, default=None,
                     help="--drop-never-closed only for episodes of seeds below this (relabelled before the fix)")
+    ap.add_argument("--drop-pressed-back", default="",
+                    help="comma-separated press tasks (button-top, button-front, drawer-close, push) whose solved "
+                         "relabelled episodes are left out where their last labels point against the press "
+                         "(FramePool.kept_episodes)")
+    ap.add_argument("--pressed-back-before-seed", type=int, default=None,
+                    help="--drop-pressed-back only for episodes of seeds below this (relabelled before the fix)")
     ap.add_argument("--distil", default=None,
                     help="a train_vit.py checkpoint whose outputs on the same inputs are a second target")
     ap.add_argument("--distil-weight", type=float, default=1.0, help="weight of the --distil loss against the labels'")
@@ -318,7 +350,7 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
 
     pool = FramePool(a.shards, a.seen_prob, a.relabelled_j0, [t for t in a.drop_never_closed.split(",") if t],
-                     a.drop_before_seed)
+                     a.drop_before_seed, [t for t in a.drop_pressed_back.split(",") if t], a.pressed_back_before_seed)
     val_pool = FramePool(a.val_shards)
     if val_pool.k_frames != pool.k_frames:
         raise SystemExit(f"--val-shards k_frames {val_pool.k_frames} != --shards {pool.k_frames}")

@@ -29,6 +29,25 @@ const TEACH_LOW_Z: f64 = TRAVEL_Z - 0.05;
 const TEACH_GRIP_MIN: f64 = 0.008;
 const TEACH_GRIP_MAX: f64 = 0.03;
 
+/// A teacher pressing a button or a drawer ([`Expert::teacher`]) whose hand strays this far from
+/// the line of the press approaches again (m).
+const TEACH_PRESS_STRAY: f64 = 0.025;
+/// A teacher presses from where the hand is once it is this far past the approach point along
+/// the line of the press (m): the expert itself, whose start can lie a little below a button's
+/// approach point, rises to that point from there.
+const TEACH_PRESS_PAST: f64 = 0.03;
+
+/// Where `p` is beside the line from `a` towards `b`: the distance along it from `a` (negative
+/// before `a`) and the distance off it (m).
+fn along_line(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> (f64, f64) {
+    let len = dist(a, b).max(1e-9);
+    let u = [(b[0] - a[0]) / len, (b[1] - a[1]) / len, (b[2] - a[2]) / len];
+    let r = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let along = r[0] * u[0] + r[1] * u[1] + r[2] * u[2];
+    let off = [r[0] - along * u[0], r[1] - along * u[1], r[2] - along * u[2]];
+    (along, (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt())
+}
+
 fn toward(ee: [f64; 3], goal: [f64; 3], grip: f32) -> [f32; 4] {
     let a = |i: usize| ((goal[i] - ee[i]) * GAIN).clamp(-1.0, 1.0) as f32;
     [a(0), a(1), a(2), grip]
@@ -78,7 +97,9 @@ impl Expert {
     /// In the picks, where that hand holds the block it lifts (and carries) it, and where the
     /// open hand is over the block below the approach waypoint it descends from there: the
     /// expert, whose phases wait for its own waypoints, says "open, go above the block" to the
-    /// end of such an episode.
+    /// end of such an episode. In the button presses, drawer-close and push, where that hand is
+    /// already on the line of the press or the push past the expert's approach point, it presses
+    /// or pushes from there, where the expert says "back to the approach point" to the end.
     pub fn teacher(task: Task) -> Self {
         Expert { teacher: true, ..Expert::new(task) }
     }
@@ -96,29 +117,13 @@ impl Expert {
             Task::ButtonTop => {
                 let b = env.geom_pos("button")?;
                 let top = b[2] + 0.012;
-                let above = [b[0], b[1], top + 0.05];
-                if self.phase == 0 && dist(ee, above) < 0.01 {
-                    self.go(1);
-                }
-                Ok(if self.phase == 0 {
-                    toward(ee, above, CLOSE)
-                } else {
-                    toward(ee, [b[0], b[1], top - 0.025], CLOSE)
-                })
+                Ok(self.press(ee, [b[0], b[1], top + 0.05], [b[0], b[1], top - 0.025], 0.01))
             }
             Task::ButtonFront => {
                 let b = env.geom_pos("button")?;
                 let face = b[1] - 0.012;
                 let z = b[2] - 0.03;
-                let front = [b[0], face - PADDLE - 0.05, z];
-                if self.phase == 0 && dist(ee, front) < 0.01 {
-                    self.go(1);
-                }
-                Ok(if self.phase == 0 {
-                    toward(ee, front, CLOSE)
-                } else {
-                    toward(ee, [b[0], face - PADDLE + 0.03, z], CLOSE)
-                })
+                Ok(self.press(ee, [b[0], face - PADDLE - 0.05, z], [b[0], face - PADDLE + 0.03, z], 0.01))
             }
             Task::DoorOpen => {
                 // hook the closed fingers between the door and its bar handle, then follow the arc
@@ -152,14 +157,7 @@ impl Expert {
             Task::DrawerClose => {
                 let bar = env.geom_pos("drawer_handle")?;
                 let front = [bar[0], bar[1] - 0.008 - PADDLE - 0.04, 0.05];
-                if self.phase == 0 && dist(ee, front) < 0.012 {
-                    self.go(1);
-                }
-                Ok(if self.phase == 0 {
-                    toward(ee, front, CLOSE)
-                } else {
-                    toward(ee, [bar[0], bar[1] + 0.03, 0.05], CLOSE)
-                })
+                Ok(self.press(ee, front, [bar[0], bar[1] + 0.03, 0.05], 0.012))
             }
             Task::FaucetTurn => {
                 let post = env.body_pos("faucet_lever")?;
@@ -230,6 +228,30 @@ impl Expert {
         }
     }
 
+    /// Phase 0: move to `approach` (until within `tol`); phase 1: press in a straight line towards
+    /// `target`, closed.
+    ///
+    /// A teacher also presses (phase 1) where the hand is already on that line past `approach`,
+    /// within `tol` of it and more than [`TEACH_PRESS_PAST`] along it, as a policy that comes to the button or
+    /// handle another way leaves it; the expert, which never reached `approach`, says "back to
+    /// `approach`" there to the end of the episode. A teacher whose hand strays
+    /// [`TEACH_PRESS_STRAY`] off the line while pressing approaches again.
+    fn press(&mut self, ee: [f64; 3], approach: [f64; 3], target: [f64; 3], tol: f64) -> [f32; 4] {
+        if self.teacher {
+            let (along, off) = along_line(ee, approach, target);
+            let len = dist(approach, target);
+            if self.phase == 0 && off < tol && along > TEACH_PRESS_PAST && along <= len {
+                self.go(1);
+            } else if self.phase == 1 && off > TEACH_PRESS_STRAY {
+                self.go(0);
+            }
+        }
+        if self.phase == 0 && dist(ee, approach) < tol {
+            self.go(1);
+        }
+        toward(ee, if self.phase == 0 { approach } else { target }, CLOSE)
+    }
+
     fn push(&mut self, env: &Env, ee: [f64; 3]) -> Result<[f32; 4]> {
         let p = env.body_pos("puck")?;
         let g = env.geom_pos("goal")?;
@@ -238,6 +260,17 @@ impl Expert {
         let d = [dx / len, dy / len];
         let reach = 0.03 + PADDLE + 0.003;
         let behind = |back: f64| [p[0] - d[0] * back, p[1] - d[1] * back, 0.01];
+        if self.teacher && self.phase != 2 {
+            // low behind the puck on its line to the goal, between the expert's descent point and
+            // the puck, as a policy that went down another way leaves it: push from there (the
+            // expert, off its waypoints, rises to go over them again)
+            let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
+            let lateral = rx * -d[1] + ry * d[0];
+            let along = rx * d[0] + ry * d[1];
+            if ee[2] < 0.03 && lateral.abs() < 0.01 && along > -(reach + 0.015) && along < -(reach - 0.005) {
+                self.go(2);
+            }
+        }
         match self.phase {
             0 => {
                 let b = behind(reach + 0.03);

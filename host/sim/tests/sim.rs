@@ -593,6 +593,69 @@ fn a_pick_teacher_descends_from_below_its_waypoint_and_lifts_a_grasped_block() {
     assert!(teacher[2] > 0.5 && teacher[3] > 0.0, "the teacher lifts, closed: {teacher:?}");
 }
 
+/// Drives the hand of `env` to `side` (beside the line of a press, away from the expert's
+/// approach point), then onto `spot` on that line, closed, as a policy that comes to a button
+/// or handle from the side leaves it; returns what the expert and the teacher say there.
+fn from_the_side(env: &mut Env, task: Task, side: [f64; 3], spot: [f64; 3]) -> ([f32; 4], [f32; 4]) {
+    drive(env, side, 1.0, 80);
+    drive(env, spot, 1.0, 60);
+    let ee = env.ee();
+    let d = ((ee[0] - spot[0]).powi(2) + (ee[1] - spot[1]).powi(2) + (ee[2] - spot[2]).powi(2)).sqrt();
+    assert!(d < 0.006, "{}: the hand reached {spot:?}: {ee:?}", task.name());
+    (Expert::new(task).act(env).unwrap(), Expert::teacher(task).act(env).unwrap())
+}
+
+/// Button-top, seed 0: the closed hand comes from the side to 1 cm over the button, below the
+/// expert's approach point 5 cm over it. The expert says "up, back to the approach point"; the
+/// teacher presses down.
+#[test]
+fn a_button_teacher_presses_from_below_its_approach_point() {
+    let task = Task::ButtonTop;
+    let mut env = Env::new(task, 0).unwrap();
+    let b = env.geom_pos("button").unwrap();
+    let top = b[2] + 0.012;
+    let (expert, teacher) = from_the_side(&mut env, task, [b[0] + 0.08, b[1], top + 0.01], [b[0], b[1], top + 0.01]);
+    assert!(expert[2] > 0.5, "the expert rises to its approach point: {expert:?}");
+    assert!(teacher[2] < -0.5, "the teacher presses down: {teacher:?}");
+}
+
+/// Drawer-close, seed 0: the closed hand comes from the side to 5 mm in front of the handle,
+/// nearer than the expert's approach point 4 cm in front of it. The expert pulls back to that
+/// point; the teacher pushes the drawer.
+#[test]
+fn a_drawer_close_teacher_pushes_from_nearer_than_its_approach_point() {
+    let task = Task::DrawerClose;
+    let mut env = Env::new(task, 0).unwrap();
+    let bar = env.geom_pos("drawer_handle").unwrap();
+    let y = bar[1] - 0.008 - 0.016 - 0.005;
+    let (expert, teacher) = from_the_side(&mut env, task, [bar[0] + 0.1, y, 0.05], [bar[0], y, 0.05]);
+    assert!(expert[1] < -0.5, "the expert backs off to its approach point: {expert:?}");
+    assert!(teacher[1] > 0.5, "the teacher pushes the drawer: {teacher:?}");
+}
+
+/// Push, seed 0: the closed hand comes down beside the puck and slides in low behind it, 1 cm
+/// short of touching it on its line to the goal. The expert rises to go over its approach
+/// point; the teacher pushes along the line.
+#[test]
+fn a_push_teacher_pushes_from_low_behind_the_puck() {
+    let task = Task::Push;
+    let mut env = Env::new(task, 0).unwrap();
+    let p = env.body_pos("puck").unwrap();
+    let g = env.geom_pos("goal").unwrap();
+    let len = (g[0] - p[0]).hypot(g[1] - p[1]);
+    let d = [(g[0] - p[0]) / len, (g[1] - p[1]) / len];
+    let back = 0.03 + 0.016 + 0.003 + 0.01;
+    let spot = [p[0] - d[0] * back, p[1] - d[1] * back, 0.015];
+    // beside the line, 8 cm to its left, then in to the spot
+    let side = [spot[0] - d[1] * 0.08, spot[1] + d[0] * 0.08, 0.015];
+    let (expert, teacher) = from_the_side(&mut env, task, side, spot);
+    let puck = env.body_pos("puck").unwrap();
+    assert!((puck[0] - p[0]).hypot(puck[1] - p[1]) < 0.003, "the puck was not touched: {p:?} -> {puck:?}");
+    assert!(expert[2] > 0.5, "the expert rises: {expert:?}");
+    let toward_goal = teacher[0] as f64 * d[0] + teacher[1] as f64 * d[1];
+    assert!(teacher[2].abs() < 0.3 && toward_goal > 0.3, "the teacher pushes towards the goal: {teacher:?}");
+}
+
 /// Drawer-open, seed 0: the hand is put low in front of the handle, 4 cm from the point the
 /// expert hooks, as a learned policy that has not quite found the hook leaves it.
 #[test]
