@@ -56,8 +56,10 @@ class FramePool:
     KEYS = ("rgb", "flow", "step", "episode", "actions", "act_start", "ep_start")
     SEEN = ("seen_flow", "seen_rgb", "seen_j")
 
-    # The press of each press task as (action axis, sign); push (None): a label that rises.
-    PRESS = {"button-top": (2, -1), "button-front": (1, 1), "drawer-close": (1, 1), "push": (2, None)}
+    # The press of each press task as (action axis, sign); None: a label that rises (push,
+    # door-close, faucet-turn: the old teachers rose to their travel height to go over their start)
+    PRESS = {"button-top": (2, -1), "button-front": (1, 1), "drawer-close": (1, 1), "push": (2, None),
+             "door-close": (2, None), "faucet-turn": (2, None)}
     # the steps before success that kept_episodes reads, and the step limit of an episode
     PRESS_LAST, STEP_LIMIT = 6, 500
 
@@ -122,11 +124,12 @@ class FramePool:
           beside a policy that grasps without passing them it said "open, go above the block" to
           the end, even while the policy lifted the block (97 of 100 solved pick episodes of
           rounds 64, 66, 68). With `drop_before_seed`, only episodes of lower seeds.
-        - of a task in `drop_pressed_back` (the presses, push), an episode solved before the step
-          limit whose labels in its last `PRESS_LAST` steps point against the press (push: rise).
-          The press teachers waited the same way (before session 37): beside a policy that came
-          to the button or handle another way they said "back to the approach point" while it
-          pressed (92 of 95 solved button-front episodes of the fast-System-2 rounds 48-70).
+        - of a task in `drop_pressed_back` (the presses, push, door-close, faucet-turn), an
+          episode solved before the step limit whose labels in its last `PRESS_LAST` steps point
+          against the press (push, door-close, faucet-turn: rise). These teachers waited the same
+          way (before session 37): beside a policy that came to the button, handle, door or lever
+          another way they said "back to the approach point" while it pressed (92 of 95 solved
+          button-front, 109 of 115 door-close episodes of the fast-System-2 rounds 48-70).
           With `pressed_back_before_seed`, only episodes of lower seeds."""
         keep = np.ones(len(s["ep_start"]), dtype=bool)
         if not (self.drop_never_closed or self.drop_pressed_back) or not any(m["relabelled"]):
@@ -332,7 +335,7 @@ def main():
     ap.add_argument("--drop-before-seed", type=int, default=None,
                     help="--drop-never-closed only for episodes of seeds below this (relabelled before the fix)")
     ap.add_argument("--drop-pressed-back", default="",
-                    help="comma-separated press tasks (button-top, button-front, drawer-close, push) whose solved "
+                    help="comma-separated press tasks (button-top, button-front, drawer-close, push, door-close, faucet-turn) whose solved "
                          "relabelled episodes are left out where their last labels point against the press "
                          "(FramePool.kept_episodes)")
     ap.add_argument("--pressed-back-before-seed", type=int, default=None,

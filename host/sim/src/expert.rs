@@ -29,9 +29,9 @@ const TEACH_LOW_Z: f64 = TRAVEL_Z - 0.05;
 const TEACH_GRIP_MIN: f64 = 0.008;
 const TEACH_GRIP_MAX: f64 = 0.03;
 
-/// A teacher pressing a button or a drawer ([`Expert::teacher`]) whose hand strays this far from
-/// the line of the press approaches again (m).
-const TEACH_PRESS_STRAY: f64 = 0.025;
+/// A teacher pressing a button or a drawer ([`Expert::teacher`]) whose hand strays this much
+/// further from the line of the press than it may start pressing from approaches again (m).
+const TEACH_PRESS_STRAY: f64 = 0.015;
 /// A teacher presses from where the hand is once it is this far past the approach point along
 /// the line of the press (m): the expert itself, whose start can lie a little below a button's
 /// approach point, rises to that point from there.
@@ -99,7 +99,9 @@ impl Expert {
     /// expert, whose phases wait for its own waypoints, says "open, go above the block" to the
     /// end of such an episode. In the button presses, drawer-close and push, where that hand is
     /// already on the line of the press or the push past the expert's approach point, it presses
-    /// or pushes from there, where the expert says "back to the approach point" to the end.
+    /// or pushes from there, where the expert says "back to the approach point" to the end; so
+    /// it does where the hand is low against the face of an open door (door-close) or just
+    /// behind the faucet's lever, nearer than the expert's start.
     pub fn teacher(task: Task) -> Self {
         Expert { teacher: true, ..Expert::new(task) }
     }
@@ -117,13 +119,13 @@ impl Expert {
             Task::ButtonTop => {
                 let b = env.geom_pos("button")?;
                 let top = b[2] + 0.012;
-                Ok(self.press(ee, [b[0], b[1], top + 0.05], [b[0], b[1], top - 0.025], 0.01))
+                Ok(self.press(ee, [b[0], b[1], top + 0.05], [b[0], b[1], top - 0.025], 0.01, 0.04))
             }
             Task::ButtonFront => {
                 let b = env.geom_pos("button")?;
                 let face = b[1] - 0.012;
                 let z = b[2] - 0.03;
-                Ok(self.press(ee, [b[0], face - PADDLE - 0.05, z], [b[0], face - PADDLE + 0.03, z], 0.01))
+                Ok(self.press(ee, [b[0], face - PADDLE - 0.05, z], [b[0], face - PADDLE + 0.03, z], 0.01, 0.05))
             }
             Task::DoorOpen => {
                 // hook the closed fingers between the door and its bar handle, then follow the arc
@@ -144,6 +146,14 @@ impl Expert {
                     [hinge[0] + p[0], hinge[1] + p[1], 0.025]
                 };
                 let start = point(theta, 0.12);
+                if self.teacher && self.phase <= 1 {
+                    // low against the door's face, nearer than the start: push it shut from there
+                    let l = rot_z(-theta, [ee[0] - hinge[0], ee[1] - hinge[1]]);
+                    let gap = -0.005 - PADDLE - l[1];
+                    if ee[2] < 0.07 && (0.08..0.205).contains(&l[0]) && (-0.005..0.05).contains(&gap) {
+                        self.go(2);
+                    }
+                }
                 if self.phase <= 1 {
                     return self.follow_arc(ee, start, start, CLOSE);
                 }
@@ -157,7 +167,7 @@ impl Expert {
             Task::DrawerClose => {
                 let bar = env.geom_pos("drawer_handle")?;
                 let front = [bar[0], bar[1] - 0.008 - PADDLE - 0.04, 0.05];
-                Ok(self.press(ee, front, [bar[0], bar[1] + 0.03, 0.05], 0.012))
+                Ok(self.press(ee, front, [bar[0], bar[1] + 0.03, 0.05], 0.012, 0.05))
             }
             Task::FaucetTurn => {
                 let post = env.body_pos("faucet_lever")?;
@@ -169,6 +179,18 @@ impl Expert {
                     [post[0] + 0.09 * c + back * s, post[1] + 0.09 * s - back * c, 0.085]
                 };
                 let start = at(phi, 0.05);
+                if self.teacher && self.phase <= 1 {
+                    // at the lever's height just behind it, nearer than the start: push from there
+                    let (sn, cs) = phi.sin_cos();
+                    let (rx, ry) = (ee[0] - post[0], ee[1] - post[1]);
+                    let (radial, back) = (rx * cs + ry * sn, rx * sn - ry * cs);
+                    if (ee[2] - 0.085).abs() < 0.025
+                        && (0.03..0.125).contains(&radial)
+                        && (0.015..0.035).contains(&back)
+                    {
+                        self.go(2);
+                    }
+                }
                 if self.phase <= 1 {
                     return self.follow_arc(ee, start, start, CLOSE);
                 }
@@ -231,18 +253,20 @@ impl Expert {
     /// Phase 0: move to `approach` (until within `tol`); phase 1: press in a straight line towards
     /// `target`, closed.
     ///
-    /// A teacher also presses (phase 1) where the hand is already on that line past `approach`,
-    /// within `tol` of it and more than [`TEACH_PRESS_PAST`] along it, as a policy that comes to the button or
-    /// handle another way leaves it; the expert, which never reached `approach`, says "back to
-    /// `approach`" there to the end of the episode. A teacher whose hand strays
-    /// [`TEACH_PRESS_STRAY`] off the line while pressing approaches again.
-    fn press(&mut self, ee: [f64; 3], approach: [f64; 3], target: [f64; 3], tol: f64) -> [f32; 4] {
+    /// A teacher also presses (phase 1) where the hand is already near that line past `approach`,
+    /// within `reach` of it (the closed fingers are a tall paddle: a policy's hand presses a
+    /// button or pushes a handle from 3-5 cm off the expert's line) and more than
+    /// [`TEACH_PRESS_PAST`] along it, as a policy that comes to the button or handle another way
+    /// leaves it; the expert, which never reached `approach`, says "back to `approach`" there to
+    /// the end of the episode. Pressing, it converges on the line. A teacher whose hand strays
+    /// [`TEACH_PRESS_STRAY`] further off the line while pressing approaches again.
+    fn press(&mut self, ee: [f64; 3], approach: [f64; 3], target: [f64; 3], tol: f64, reach: f64) -> [f32; 4] {
         if self.teacher {
             let (along, off) = along_line(ee, approach, target);
             let len = dist(approach, target);
-            if self.phase == 0 && off < tol && along > TEACH_PRESS_PAST && along <= len {
+            if self.phase == 0 && off < reach && along > TEACH_PRESS_PAST && along <= len {
                 self.go(1);
-            } else if self.phase == 1 && off > TEACH_PRESS_STRAY {
+            } else if self.phase == 1 && off > reach + TEACH_PRESS_STRAY {
                 self.go(0);
             }
         }
@@ -267,7 +291,7 @@ impl Expert {
             let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
             let lateral = rx * -d[1] + ry * d[0];
             let along = rx * d[0] + ry * d[1];
-            if ee[2] < 0.03 && lateral.abs() < 0.01 && along > -(reach + 0.015) && along < -(reach - 0.005) {
+            if ee[2] < 0.035 && lateral.abs() < 0.015 && along > -(reach + 0.015) && along < -(reach - 0.005) {
                 self.go(2);
             }
         }

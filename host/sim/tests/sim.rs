@@ -656,6 +656,47 @@ fn a_push_teacher_pushes_from_low_behind_the_puck() {
     assert!(teacher[2].abs() < 0.3 && toward_goal > 0.3, "the teacher pushes towards the goal: {teacher:?}");
 }
 
+/// Door-close, seed 0: the closed hand comes down where the expert starts, 12 cm out from the
+/// open door's face, and in low towards it, stopping 2 cm short. The expert rises to its travel
+/// height to go over its start again; the teacher pushes the door shut from there.
+#[test]
+fn a_door_close_teacher_pushes_from_against_the_door() {
+    let task = Task::DoorClose;
+    let mut env = Env::new(task, 0).unwrap();
+    let hinge = env.body_pos("door").unwrap();
+    let theta = env.joint_q("door").unwrap();
+    let at = |x: f64, y: f64| {
+        let (s, c) = theta.sin_cos();
+        [hinge[0] + c * x - s * y, hinge[1] + s * x + c * y, 0.025]
+    };
+    let side = at(0.16, -0.14);
+    drive(&mut env, [side[0], side[1], 0.2], 1.0, 80);
+    let (expert, teacher) = from_the_side(&mut env, task, side, at(0.16, -0.041));
+    assert!(expert[2] > 0.5, "the expert rises: {expert:?}");
+    // the door's face moves along +y of its frame as it shuts
+    let (s, c) = theta.sin_cos();
+    let shut = -s * teacher[0] as f64 + c * teacher[1] as f64;
+    assert!(teacher[2].abs() < 0.3 && shut > 0.3, "the teacher pushes the door shut: {teacher:?}");
+}
+
+/// Faucet-turn, seed 0: the closed hand comes in at the lever's height, 7 mm behind it, from
+/// beyond its tip, nearer than the expert's start 5 cm behind it. The expert rises to its
+/// travel height; the teacher pushes the lever round.
+#[test]
+fn a_faucet_teacher_pushes_from_just_behind_the_lever() {
+    let task = Task::FaucetTurn;
+    let mut env = Env::new(task, 0).unwrap();
+    let post = env.body_pos("faucet_lever").unwrap();
+    let m = env.body_mat("faucet_lever").unwrap();
+    let phi = m[3].atan2(m[0]);
+    let (s, c) = phi.sin_cos();
+    let at = |radial: f64, back: f64| [post[0] + radial * c + back * s, post[1] + radial * s - back * c, 0.085];
+    let (expert, teacher) = from_the_side(&mut env, task, at(0.17, 0.032), at(0.09, 0.032));
+    assert!(expert[2] > 0.5, "the expert rises: {expert:?}");
+    let round = -s * teacher[0] as f64 + c * teacher[1] as f64;
+    assert!(teacher[2].abs() < 0.3 && round > 0.3, "the teacher pushes the lever round: {teacher:?}");
+}
+
 /// Drawer-open, seed 0: the hand is put low in front of the handle, 4 cm from the point the
 /// expert hooks, as a learned policy that has not quite found the hook leaves it.
 #[test]
