@@ -5,7 +5,8 @@
 # oracle and fast-System-2 alternating) at xWA, listed up front (the 250-iteration rescan picks each up once packed).
 # The solved press, push, door-close and faucet episodes of seeds below 1396 (those teachers before this session's
 # fix) whose last labels point against the press (or rise) are left out, as are the old pick teacher's never-closing ones.
-# env: OUT RESUME ITERS COOL W WM WF WN WA LR SEEN MINR MAXR (rounds 40-51 were deleted for disk space)
+# NOPRESS=1 keeps those press episodes (the control of session 37's runs/vit_s37c).
+# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA LR SEEN MINR MAXR (rounds 40-51 were deleted for disk space)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 shards=data/s1/train
@@ -16,8 +17,10 @@ for ((r = ${MINR:-52}; r <= ${MAXR:-84}; r++)); do
   (( r >= 76 )) && w=${WA:-8}
   shards+=",data/s1/dagger$r:$w"
 done
+press=(--drop-pressed-back button-top,button-front,drawer-close,push,door-close,faucet-turn --pressed-back-before-seed 1396)
+[ -n "${NOPRESS:-}" ] && press=()
 exec .venv/bin/python train_vit.py --shards "$shards" --relabelled-j0 --drop-never-closed pick-blue,pick-red,pick-place-bowl,pick-place-tray --drop-before-seed 1300 \
-  --drop-pressed-back button-top,button-front,drawer-close,push,door-close,faucet-turn --pressed-back-before-seed 1396 \
+  "${press[@]}" \
   --seen-prob "${SEEN:-0.5}" --val-shards data/s1/val \
   --patch 8 --dim 128 --depth 4 --heads 2 --batch 64 --lr "${LR:-1e-4}" --warmup 300 --ema 0.999 --fine-weight 4 \
   --distil resume/system1_vit_p8d6_s26.resume.pt --distil-weight 1 --iters "${ITERS:-88000}" --cooldown "${COOL:-0.05}" \
