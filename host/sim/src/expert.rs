@@ -284,13 +284,15 @@ impl Expert {
         let d = [dx / len, dy / len];
         let reach = 0.03 + PADDLE + 0.003;
         let behind = |back: f64| [p[0] - d[0] * back, p[1] - d[1] * back, 0.01];
+        // the fingertips' offset from the line through the puck towards the goal: across it, and
+        // along it (negative behind the puck)
+        let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
+        let lateral = rx * -d[1] + ry * d[0];
+        let along = rx * d[0] + ry * d[1];
         if self.teacher && self.phase != 2 {
             // low behind the puck on its line to the goal, between the expert's descent point and
             // the puck, as a policy that went down another way leaves it: push from there (the
             // expert, off its waypoints, rises to go over them again)
-            let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
-            let lateral = rx * -d[1] + ry * d[0];
-            let along = rx * d[0] + ry * d[1];
             if ee[2] < 0.035 && lateral.abs() < 0.015 && along > -(reach + 0.015) && along < -(reach - 0.005) {
                 self.go(2);
             }
@@ -312,10 +314,6 @@ impl Expert {
                 Ok(toward(ee, b, CLOSE))
             }
             2 => {
-                // lateral offset of the fingertips from the line through the puck towards the goal
-                let (rx, ry) = (ee[0] - p[0], ee[1] - p[1]);
-                let lateral = rx * -d[1] + ry * d[0];
-                let along = rx * d[0] + ry * d[1];
                 if lateral.abs() > 0.02 || along > 0.0 {
                     self.go(3);
                 }

@@ -560,6 +560,11 @@ fn the_teacher_acts_as_the_expert_on_the_experts_own_episodes() {
     }
 }
 
+/// Euclidean distance of two points (m).
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
 /// Drives the hand of `env` straight to `goal` (not through any expert waypoint) for `steps`
 /// steps with grip `grip`, as a learned policy might.
 fn drive(env: &mut Env, goal: [f64; 3], grip: f32, steps: usize) {
@@ -600,7 +605,7 @@ fn from_the_side(env: &mut Env, task: Task, side: [f64; 3], spot: [f64; 3]) -> (
     drive(env, side, 1.0, 80);
     drive(env, spot, 1.0, 60);
     let ee = env.ee();
-    let d = ((ee[0] - spot[0]).powi(2) + (ee[1] - spot[1]).powi(2) + (ee[2] - spot[2]).powi(2)).sqrt();
+    let d = dist(ee, spot);
     assert!(d < 0.006, "{}: the hand reached {spot:?}: {ee:?}", task.name());
     (Expert::new(task).act(env).unwrap(), Expert::teacher(task).act(env).unwrap())
 }
@@ -712,7 +717,7 @@ fn beside_a_drawer_handle_the_teacher_lines_up_where_the_expert_rises() {
         env.step([a(0), a(1), a(2), 1.0]);
     }
     let ee = env.ee();
-    let off = ((ee[0] - spot[0]).powi(2) + (ee[1] - spot[1]).powi(2) + (ee[2] - spot[2]).powi(2)).sqrt();
+    let off = dist(ee, spot);
     assert!(off < 0.015, "the hand reached {ee:?}, {off} m from {spot:?}");
     let expert = Expert::new(task).act(&env).unwrap();
     let teacher = Expert::teacher(task).act(&env).unwrap();
