@@ -52,6 +52,8 @@ S1_PREV = "previous ViT-T (shipped until session 18)"
 S1_SMALL = ("narrower ViT-T (`vit-small`, the default since session 35: width 128, 4 layers; session 34's 67,000 + 8,500 "
             "iterations without the old pick teacher's never-closing labels and with pick rounds 70–75 relabelled by the "
             "fixed one, session 36)")
+S1_SMALL_S38 = ("narrower ViT-T of session 38, not shipped (width 128, 4 layers; session 36's 75,500 + 11,500 iterations, "
+                "the last 6,000 with all-task rounds 76–81 relabelled by the fixed press, push, door and faucet teachers)")
 S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's 46,500 + 20,500 iterations on fresh "
                 "expert episodes and DAgger rounds 40–51 of its own; the default of session 35)")
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
@@ -76,6 +78,8 @@ ROWS = [
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-small-s38", "LTM-S, fast System 2, session 38's narrower ViT-T (not shipped)",
+     "motion, as `ltm-h_motion`", S1_SMALL_S38, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small-s34", "LTM-S, fast System 2, session 34's narrower ViT-T", "motion, as `ltm-h_motion`",
      S1_SMALL_S34, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", "motion, as `ltm-h_motion`",
@@ -100,6 +104,8 @@ ROWS = [
      "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-wide", "LTM-S, oracle motion, the wide ViT-T", "exact motion of the expert's next k steps",
      S1, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
+    ("ltm-s_oracle_vit-small-s38", "LTM-S, oracle motion, session 38's narrower ViT-T (not shipped)",
+     "exact motion of the expert's next k steps", S1_SMALL_S38, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-small-s34", "LTM-S, oracle motion, session 34's narrower ViT-T",
      "exact motion of the expert's next k steps", S1_SMALL_S34, "ltm-s model=oracle steps=0 prev-flow=zero k=10"),
     ("ltm-s_oracle_vit-small-s30", "LTM-S, oracle motion, session 30's narrower ViT-T",
@@ -304,6 +310,10 @@ def summary(rows):
             "(LTM-S, oracle motion)", gain("narrower − wide"))
     compare("ltm-s_motion", "ltm-s_motion_vit-wide", "the narrower ViT-T (the default) against the wide one "
             "(LTM-S, fast System 2)", gain("narrower − wide"))
+    compare("ltm-s_oracle_vit-small-s38", "ltm-s_oracle", "session 38's narrower ViT-T (rounds of the fixed press "
+            "teachers, not shipped) against the default, session 36's (LTM-S, oracle motion)", gain("candidate − default"))
+    compare("ltm-s_motion_vit-small-s38", "ltm-s_motion", "session 38's narrower ViT-T (rounds of the fixed press "
+            "teachers, not shipped) against the default, session 36's (LTM-S, fast System 2)", gain("candidate − default"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
             "teacher) against session 34's (LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_motion", "ltm-s_motion_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "

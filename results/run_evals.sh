@@ -70,8 +70,9 @@ declare -A E=(
   # with the same models (the shas in their logs' headers)
   [grid/ltm-s_student]="--policy ltm-s --model student $ALL --seeds 100..125"
   # LTM-S with the default System 1 (the narrower ViT-T, manifest variant vit-small, since session 35); every row's
-  # log header names the System-1 file and its sha256. grid/ltm-s_*_vit-small-s34 are the same rows of session 34's
-  # (`git show bbac5c2:models/trained/system1_vit64_small.onnx`, the default of session 35), grid/ltm-s_*_vit-small-s30 of session 30's
+  # log header names the System-1 file and its sha256. grid/ltm-s_*_vit-small-s38 are the same rows of session 38's
+  # candidate, not shipped (`git show 076ad1d:models/trained/system1_vit64_small.onnx`), grid/ltm-s_*_vit-small-s34
+  # of session 34's (`git show bbac5c2:models/trained/system1_vit64_small.onnx`, the default of session 35), grid/ltm-s_*_vit-small-s30 of session 30's
   # (`git show 4270a76:models/trained/system1_vit64_small.onnx`; session 28's rows: `git show
   # 4270a76:results/grid/ltm-s_oracle_vit-small-s28.md`); grid/ltm-s_oracle_vit-prev is the same row of the ViT-T
   # shipped until session 18 (`git show bdf1f0e:models/trained/system1_vit64.onnx`)
