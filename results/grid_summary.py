@@ -52,7 +52,7 @@ S1_PREV = "previous ViT-T (shipped until session 18)"
 S1_SMALL = ("narrower ViT-T (`vit-small`, the default since session 35: width 128, 4 layers; session 34's 67,000 + 8,500 "
             "iterations without the old pick teacher's never-closing labels and with pick rounds 70–75 relabelled by the "
             "fixed one, session 36)")
-S1_SMALL_S38 = ("narrower ViT-T of session 38, not shipped (width 128, 4 layers; session 36's 75,500 + 11,500 iterations, "
+S1_SMALL_S38 = ("narrower ViT-T of session 38 (width 128, 4 layers; session 36's 75,500 + 11,500 iterations, "
                 "the last 6,000 with all-task rounds 76–81 relabelled by the fixed press, push, door and faucet teachers)")
 S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's 46,500 + 20,500 iterations on fresh "
                 "expert episodes and DAgger rounds 40–51 of its own; the default of session 35)")
