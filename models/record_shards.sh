@@ -4,18 +4,20 @@
 # raw episodes at a time, and a running `train_motion.py` picks each new shard up by itself.
 #
 #   bash models/record_shards.sh [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] \
-#        FIRST_SEED END_SEED [CHUNK] [OUT]
+#        [--prev-core] FIRST_SEED END_SEED [CHUNK] [OUT]
 #   bash models/record_shards.sh 200 340            # 140 seeds x 36 = 5,040 episodes, ~9 min of one core
 #   bash models/record_shards.sh --system1 600 740  # the ViT-T's shards (every 2nd step), data/s1/train
 #
 # --tasks records only those tasks; --grip-change-only packs only System 2's pairs whose motion
 # window holds a change of the gripper command (`shard_data.py --grip-change-only`);
 # --also-grip-change DIR packs those pairs into DIR as well as every pair into OUT.
+# --prev-core stores the core's flow as System 2's previous motion, as the controller measures it
+# (`shard_data.py --prev-source core`), instead of the simulator's exact motion.
 #
 # Never record the validation seeds 50-53 or the grid seeds 100-124 into a training root.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-record=() pack=() default_out=$here/data/shards/train also=""
+record=() pack=() prev=() default_out=$here/data/shards/train also=""
 while [ $# -gt 0 ]; do
   case "$1" in
     # System 1 sees x_(i+j) at every step of the window: frames every 2 steps, every frame kept
@@ -23,10 +25,11 @@ while [ $# -gt 0 ]; do
     --tasks) record+=(--tasks "$2"); shift 2 ;;
     --grip-change-only) pack+=(--grip-change-only); shift ;;
     --also-grip-change) also=$2; shift 2 ;;
+    --prev-core) prev=(--prev-source core); shift ;;
     *) break ;;
   esac
 done
-[ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
+[ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] [--prev-core] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
 first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}
 host="$here/../target/release/host"
 mkdir -p "$here/data"
@@ -37,8 +40,8 @@ for ((s = first; s < end; s += chunk)); do
   raw="$here/data/raw_$s"
   "$host" sim record --out "$raw" --seeds "$s..$e" "${record[@]}" > "$raw.log" 2>&1
   if [ -n "$also" ]; then
-    "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$also" --grip-change-only
+    "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$also" --grip-change-only "${prev[@]}"
   fi
-  "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$out" --delete-episodes "${pack[@]}"
+  "$here/.venv/bin/python" "$here/shard_data.py" --data "$raw" --out "$out" --delete-episodes "${pack[@]}" "${prev[@]}"
   rm -rf "$raw"
 done

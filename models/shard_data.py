@@ -11,6 +11,13 @@ Pairs kept, as `ltm_data.System2Pairs` keeps them: frames whose target motion is
 the episode's last frames (zero motion when the instruction is done). The previous motion of a
 frame before k (an episode's first forecast) is zero, as the controller gives it.
 
+`--prev-source core` stores as previous motion the core's own estimate, what the controller conditions
+System 2 on at run time, instead of the simulator's exact y(t, t-k): the dense optical flow
+(`host flow --pairs --preset fast`, the controller's preset) of (x_t, x_(t-k)), encoded and clamped as
+the core encodes it. `meta.json` says which (`prev_source`). The exact motion's mismatch matters most
+in the picks: with the shipped fast System 2 and ViT-T, the picks of seeds 58-61 are solved 19 / 48
+times with the exact previous motion, 12 with the core's and 3 with none (`results/val3/pick_s39/`).
+
 Run:  models/.venv/bin/python models/shard_data.py --data models/data/fresh64 --out models/data/shards/train
       (--delete-episodes removes each episode folder once its shard is written: the simulator
       regenerates it from its seed)
@@ -53,6 +60,8 @@ import hashlib
 import json
 import pathlib
 import shutil
+import subprocess
+import tempfile
 
 import numpy as np
 
@@ -70,9 +79,33 @@ def grip_change_frames(meta, actions):
     return {t for t, s in enumerate(meta["frame_steps"]) if ((changes >= s) & (changes < s + k_steps)).any()}
 
 
-def episode_pairs(d, k_frames_expected=None, grip_change_only=False):
+def core_prev(rgb, k, host):
+    """The core's previous motion y(t, t-k) of every frame t >= k of one episode (`rgb` [T, H, W, 3]),
+    in model space [-1, 1] as the controller feeds it to System 2: `host flow --pairs` with the
+    controller's preset on (x_t, x_(t-k)), pixels / (MOTION_RANGE * side), clamped. Frames before k
+    get zero (the first forecast has no previous motion)."""
+    t_max, side = rgb.shape[0], rgb.shape[1]
+    out = np.zeros((t_max, 2, side, side), np.float32)
+    if t_max <= k:
+        return out
+    with tempfile.TemporaryDirectory(prefix="core_prev_") as tmp:
+        pairs, flows = pathlib.Path(tmp) / "pairs.npy", pathlib.Path(tmp) / "flows.npy"
+        np.save(pairs, np.stack([rgb[k:], rgb[:-k]], 1))
+        r = subprocess.run([str(host), "flow", "--pairs", str(pairs), "--save", str(flows), "--preset", "fast"],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"host flow failed ({r.returncode}): {r.stderr.strip()[-400:]}")
+        px = np.load(flows)
+    if px.shape != (t_max - k, 2, side, side):
+        raise RuntimeError(f"host flow wrote {px.shape}, expected {(t_max - k, 2, side, side)}")
+    out[k:] = np.clip(px / (C.MOTION_RANGE * side), -1.0, 1.0)
+    return np.nan_to_num(out, nan=0.0)
+
+
+def episode_pairs(d, k_frames_expected=None, grip_change_only=False, prev_host=None):
     """(rgb, target, prev, grip, meta) of the kept pairs of one episode folder (only those of
-    `grip_change_frames` with `grip_change_only`)."""
+    `grip_change_frames` with `grip_change_only`); with `prev_host` (a `host` binary) the previous
+    motion is the core's estimate (`core_prev`), else the simulator's exact motion."""
     meta = json.loads((d / "meta.json").read_text())
     if abs(meta["motion_range"] - C.MOTION_RANGE) > 1e-6:
         raise ValueError(f"{d}: motion_range {meta['motion_range']} != contract {C.MOTION_RANGE}")
@@ -85,7 +118,7 @@ def episode_pairs(d, k_frames_expected=None, grip_change_only=False):
     seg = np.load(d / "seg.npy", mmap_mode="r")
     side = rgb.shape[1]
     tgt = (flow - 0.5) * 2
-    prv = (prev - 0.5) * 2
+    prv = core_prev(rgb, k, prev_host) if prev_host is not None else (prev - 0.5) * 2
     mag = np.sqrt(((tgt * C.MOTION_RANGE * side) ** 2).sum(1)).mean((1, 2))
     t_max = rgb.shape[0]
     keep = [t for t in range(t_max) if mag[t] >= ltm_data.ZERO_MOTION_PX or t + k >= t_max - 1]
@@ -99,15 +132,16 @@ def episode_pairs(d, k_frames_expected=None, grip_change_only=False):
     return rgb[keep], tgt[keep].astype(np.float16), prv[keep].astype(np.float16), grip, meta
 
 
-def pack_system2(group, grip_change_only=False):
-    """System 2's arrays and meta of one shard (layout above), or None if no episode is kept."""
+def pack_system2(group, grip_change_only=False, prev_host=None):
+    """System 2's arrays and meta of one shard (layout above), or None if no episode is kept;
+    `prev_host`: the previous motion from the core's flow (`episode_pairs`)."""
     rgbs, tgts, prvs, grips, tasks = [], [], [], [], []
     task_names, captions, names, seeds, k_frames = [], [], [], [], None
     for d in group:
         meta = json.loads((d / "meta.json").read_text())
         if not (meta.get("success", False) or meta.get("relabelled_from")):
             continue  # a failed expert episode (a relabelled one carries the expert's labels either way)
-        rgb, tgt, prv, grip, meta = episode_pairs(d, k_frames, grip_change_only)
+        rgb, tgt, prv, grip, meta = episode_pairs(d, k_frames, grip_change_only, prev_host)
         k_frames = meta["k_frames"]
         if not len(rgb):
             continue
@@ -124,7 +158,8 @@ def pack_system2(group, grip_change_only=False):
               "grip": np.concatenate(grips), "task": np.concatenate(tasks)}
     meta = {"size": int(rgbs[0].shape[1]), "k_frames": k_frames, "motion_range": C.MOTION_RANGE,
             "tasks": captions, "task_names": task_names, "episodes": names, "seeds": sorted(set(seeds)),
-            "pairs": int(sum(len(r) for r in rgbs)), "grip_change_only": bool(grip_change_only)}
+            "pairs": int(sum(len(r) for r in rgbs)), "grip_change_only": bool(grip_change_only),
+            "prev_source": "exact" if prev_host is None else "core"}
     return arrays, meta
 
 
@@ -218,10 +253,21 @@ def main():
     ap.add_argument("--system1", action="store_true", help="System 1's shards (every frame and the actions) instead of System 2's")
     ap.add_argument("--grip-change-only", action="store_true",
                     help="System 2's pairs whose motion window holds a change of the gripper command, only (a root to draw more often)")
+    ap.add_argument("--prev-source", choices=("exact", "core"), default="exact",
+                    help="System 2's previous motion: the simulator's exact motion, or the core's flow as the controller measures it")
+    ap.add_argument("--host", default=str(pathlib.Path(__file__).parent.parent / "target" / "release" / "host"),
+                    help="the host binary that measures the core's flow (--prev-source core)")
     a = ap.parse_args()
     if a.system1 and a.grip_change_only:
         raise SystemExit("--grip-change-only is for System 2's shards, not --system1")
-    pack = pack_system1 if a.system1 else (lambda g: pack_system2(g, True)) if a.grip_change_only else pack_system2
+    if a.system1 and a.prev_source != "exact":
+        raise SystemExit("--prev-source is for System 2's shards, not --system1")
+    prev_host = None
+    if a.prev_source == "core":
+        prev_host = pathlib.Path(a.host)
+        if not prev_host.is_file():
+            raise SystemExit(f"--prev-source core: no host binary at {prev_host} (cargo build --release -p ltm-host)")
+    pack = pack_system1 if a.system1 else (lambda g: pack_system2(g, a.grip_change_only, prev_host))
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     eps = ltm_data.episodes(a.data)
