@@ -59,32 +59,40 @@ S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
+M39 = ("motion of session 39 (9,400 + 3,000 iterations on the core's flow as previous motion), 1 U-Net call "
+       "(timestep 999), prev motion from core flow")
+M13 = ("motion of sessions 13–38 (9,400 iterations, trained on the exact previous motion), 1 U-Net call (timestep 999), "
+       "prev motion from core flow")
+M13_AS = "motion of sessions 13–38, as `ltm-h_motion_s2-9400`"
 # (grid row, policy, System 2 of that row, System 1 of that row, what the JSON's `policy` line must say)
 ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
     ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-h_motion", "LTM-H, fast System 2", "motion, 1 U-Net call (timestep 999), prev motion from core flow", H1R7,
+    ("ltm-h_motion", "LTM-H, fast System 2", M39, H1R7, "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-h_motion_s2-9400", "LTM-H, System 2 of sessions 13–38", M13, H1R7,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-h_motion_radius4", "LTM-H, fast System 2, grasp radius 4 cm", "motion, as `ltm-h_motion`", H1R,
+    ("ltm-h_motion_radius4", "LTM-H, fast System 2, grasp radius 4 cm", M13_AS, H1R,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-h_motion_no-release", "LTM-H, fast System 2, before the release rule", "motion, as `ltm-h_motion`", H1G,
+    ("ltm-h_motion_no-release", "LTM-H, fast System 2, before the release rule", M13_AS, H1G,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-wide", "LTM-S, fast System 2, the wide ViT-T", "motion, as `ltm-h_motion`", S1,
+    ("ltm-s_motion_s2-9400", "LTM-S, System 2 of sessions 13–38", M13_AS, S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", "motion, as `ltm-h_motion`", S1_S25,
+    ("ltm-s_motion_vit-wide", "LTM-S, fast System 2, the wide ViT-T", M13_AS, S1,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-s25", "LTM-S, fast System 2, session 25's ViT-T", M13_AS, S1_S25,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_vit-small-s38", "LTM-S, fast System 2, session 38's narrower ViT-T (not shipped)",
-     "motion, as `ltm-h_motion`", S1_SMALL_S38, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-small-s34", "LTM-S, fast System 2, session 34's narrower ViT-T", "motion, as `ltm-h_motion`",
+     M13_AS, S1_SMALL_S38, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_vit-small-s34", "LTM-S, fast System 2, session 34's narrower ViT-T", M13_AS,
      S1_SMALL_S34, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", "motion, as `ltm-h_motion`",
+    ("ltm-s_motion_vit-small-s30", "LTM-S, fast System 2, session 30's narrower ViT-T", M13_AS,
      S1_SMALL_S30, "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
-    ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", "motion, as `ltm-h_motion`", S1_S18,
+    ("ltm-s_motion_vit-s18", "LTM-S, fast System 2, session 18's ViT-T", M13_AS, S1_S18,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("sys1-only", "only learned System 1", "none (zero motion)", S1_PREV, "sys1-only"),
     ("sys1-only_nomotion", "only learned System 1, trained without motion", "none (zero motion)", S1_NOMOTION,
@@ -296,28 +304,34 @@ def summary(rows):
         return lambda ka, kb, n, p: (f"{what} = {100 * (ka - kb) / n:+.1f} points"
                                      + (", within chance" if p >= 0.05 else ""))
 
-    compare("ltm-h_motion", "ltm-h_student", "the fast System 2 against the student (LTM-H)",
+    compare("ltm-s_motion", "ltm-s_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
+            "against the one of sessions 13–38 (LTM-S)", gain("new − previous"))
+    compare("ltm-h_motion", "ltm-h_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
+            "against the one of sessions 13–38 (LTM-H)", gain("new − previous"))
+    compare("ltm-s_motion_s2-9400", "ltm-h_motion_s2-9400", "LTM-S not below LTM-H with the System 2 of sessions 13–38",
+            at_least)
+    compare("ltm-h_motion_s2-9400", "ltm-h_student", "the fast System 2 (sessions 13–38) against the student (LTM-H)",
             gain("motion − student"))
     compare("ltm-h_motion_radius4", "ltm-h_motion_no-release", "LTM-H's release rule (fast System 2)",
             gain("with − without"))
     compare("ltm-h_oracle_radius4", "ltm-h_oracle_no-release", "LTM-H's release rule (oracle motion)",
             gain("with − without"))
-    compare("ltm-h_motion", "ltm-h_motion_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
+    compare("ltm-h_motion_s2-9400", "ltm-h_motion_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
             "over a grasp point) against session 32's (fast System 2)", gain("new − old"))
     compare("ltm-h_oracle", "ltm-h_oracle_radius4", "LTM-H's grasp changes of session 33 (radius 7 cm, the close "
             "over a grasp point) against session 32's (oracle motion)", gain("new − old"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-wide", "the narrower ViT-T (the default) against the wide one "
             "(LTM-S, oracle motion)", gain("narrower − wide"))
-    compare("ltm-s_motion", "ltm-s_motion_vit-wide", "the narrower ViT-T (the default) against the wide one "
-            "(LTM-S, fast System 2)", gain("narrower − wide"))
+    compare("ltm-s_motion_s2-9400", "ltm-s_motion_vit-wide", "the narrower ViT-T (the default) against the wide one "
+            "(LTM-S, fast System 2 of sessions 13–38)", gain("narrower − wide"))
     compare("ltm-s_oracle_vit-small-s38", "ltm-s_oracle", "session 38's narrower ViT-T (rounds of the fixed press "
             "teachers, not shipped) against the default, session 36's (LTM-S, oracle motion)", gain("candidate − default"))
-    compare("ltm-s_motion_vit-small-s38", "ltm-s_motion", "session 38's narrower ViT-T (rounds of the fixed press "
-            "teachers, not shipped) against the default, session 36's (LTM-S, fast System 2)", gain("candidate − default"))
+    compare("ltm-s_motion_vit-small-s38", "ltm-s_motion_s2-9400", "session 38's narrower ViT-T (rounds of the fixed press "
+            "teachers, not shipped) against the default, session 36's (LTM-S, fast System 2 of sessions 13–38)", gain("candidate − default"))
     compare("ltm-s_oracle", "ltm-s_oracle_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
             "teacher) against session 34's (LTM-S, oracle motion)", gain("new − previous"))
-    compare("ltm-s_motion", "ltm-s_motion_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
-            "teacher) against session 34's (LTM-S, fast System 2)", gain("new − previous"))
+    compare("ltm-s_motion_s2-9400", "ltm-s_motion_vit-small-s34", "the narrower ViT-T of session 36 (the fixed pick "
+            "teacher) against session 34's (LTM-S, fast System 2 of sessions 13–38)", gain("new − previous"))
     compare("ltm-s_oracle_vit-small-s34", "ltm-s_oracle_vit-small-s30", "the narrower ViT-T of session 34 against "
             "session 30's (LTM-S, oracle motion)", gain("new − previous"))
     compare("ltm-s_motion_vit-small-s34", "ltm-s_motion_vit-small-s30", "the narrower ViT-T of session 34 against "
