@@ -24,8 +24,7 @@ import pathlib
 import numpy as np
 import torch
 
-import ltm_nets as N
-import ltm_train as T
+import train_vit as V
 
 STEP_LIMIT = 500  # an episode that ran this many steps timed out
 PLANS = 12
@@ -101,10 +100,7 @@ def main():
     torch.set_num_threads(a.threads)
     model = None
     if a.ckpt:
-        ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
-        model = N.make_vit(ck.get("config"))
-        model.load_state_dict(T.ema_weights(ck))
-        model.eval()
+        model = V.load_teacher(a.ckpt)
     groups = {}
     for r in a.rounds.split(","):
         root = pathlib.Path(a.data) / f"dagger{int(r)}"

@@ -16,7 +16,7 @@ System 2 on at run time, instead of the simulator's exact y(t, t-k): the dense o
 (`host flow --pairs --preset fast`, the controller's preset) of (x_t, x_(t-k)), encoded and clamped as
 the core encodes it. `meta.json` says which (`prev_source`). The exact motion's mismatch matters most
 in the picks: with the shipped fast System 2 and ViT-T, the picks of seeds 58-61 are solved 19 / 48
-times with the exact previous motion, 12 with the core's and 3 with none (`results/val3/pick_s39/`).
+times with the exact previous motion, 12 with the core's and 3 with none (`results/val3/prev_motion_s39/`).
 
 Run:  models/.venv/bin/python models/shard_data.py --data models/data/fresh64 --out models/data/shards/train
       (--delete-episodes removes each episode folder once its shard is written: the simulator

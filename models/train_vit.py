@@ -234,7 +234,7 @@ def load_teacher(path):
     ck = torch.load(path, map_location="cpu")
     t = N.make_vit(ck.get("config"))
     if not t.config.get("grip_logit"):
-        raise SystemExit(f"{path}: --distil needs a ViT-T with a grip logit (config {t.config})")
+        raise SystemExit(f"{path}: not a ViT-T with a grip logit (config {t.config}); --distil and diag_seen.py need one")
     t.load_state_dict(T.ema_weights(ck))
     t.eval()
     for p in t.parameters():

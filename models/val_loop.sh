@@ -5,8 +5,8 @@
 #   [VIT=CKPT] [MOTION=CKPT] [POLICY=ltm-s|ltm-h] [MODE=oracle|motion] [SETS="val val2"] [OUT=NAME] [THREADS=1] [AT=ITER] bash models/val_loop.sh TAG
 #
 # - VIT: a train_vit.py checkpoint, played as System 1 (LTM-S); MOTION: a train_motion.py checkpoint, played as the fast
-#   System 2. Each is exported once over a copy of models/trained (into models/data/val_exports/TAG; a second call with
-#   the same checkpoints reuses it, one with others is refused); what is not given is the shipped model.
+#   System 2. Each is exported once over a copy of models/trained (export_vit_copy.sh, into models/data/val_exports/TAG;
+#   a second call with the same checkpoints reuses it, one with others is refused); what is not given is the shipped model.
 # - POLICY: ltm-s (the default) or ltm-h. MODE: oracle (the simulator's exact motion, prev motion zero) or motion (the
 #   fast System 2); the default is oracle for a ViT-T alone, motion otherwise.
 # - SETS: any of val (seeds 50-53), val2 (54-57), val3 (58-61), side by side, THREADS each.
@@ -62,16 +62,9 @@ fi
 for c in $vit $motion; do [ -f "$c" ] || { echo "no checkpoint $c" >&2; exit 1; }; done
 
 dir="$here/data/val_exports/$tag"
-want="vit=${vit:+$(realpath "$vit")} motion=${motion:+$(realpath "$motion")}"
-if [ -f "$dir/.exported" ]; then
-  [ "$(cat "$dir/.exported")" = "$want" ] || { echo "$dir holds $(cat "$dir/.exported"), not $want (remove it or pick another TAG)" >&2; exit 1; }
-else
-  rm -rf "$dir" && mkdir -p "$here/data/val_exports" && cp -r "$here/trained" "$dir"
-  { [ -z "$vit" ] || "$py" "$here/export_trained.py" --system1 "$vit" --out "$dir"
-    [ -z "$motion" ] || "$py" "$here/export_motion.py" --ckpt "$motion" --out "$dir"; } > "$dir.export.log" 2>&1 \
-    || { echo "export failed: $dir.export.log" >&2; exit 1; }
-  echo "$want" > "$dir/.exported"
-fi
+mkdir -p "$here/data/val_exports"
+bash "$here/export_vit_copy.sh" "${vit:+$(realpath "$vit")}" "$dir" "$dir.export.log" "${motion:+$(realpath "$motion")}" \
+  || { echo "export of $tag failed or differs (log: $dir.export.log; remove $dir or pick another TAG)" >&2; exit 1; }
 res="$here/../results" name=${policy}_$mode
 for s in "${sets[@]}"; do
   mkdir -p "$res/$s/$out"
