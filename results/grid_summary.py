@@ -59,8 +59,11 @@ S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
+M40 = ("motion of session 40 (9,400 + 10,600 iterations on the core's flow as previous motion, `runs/motion_s39b`), 1 U-Net "
+       "call (timestep 999), prev motion from core flow")
 M39 = ("motion of session 39 (9,400 + 3,000 iterations on the core's flow as previous motion), 1 U-Net call "
        "(timestep 999), prev motion from core flow")
+M39_AS = "motion of session 39, as `ltm-h_motion_s2-12400`"
 M13 = ("motion of sessions 13–38 (9,400 iterations, trained on the exact previous motion), 1 U-Net call (timestep 999), "
        "prev motion from core flow")
 M13_AS = "motion of sessions 13–38, as `ltm-h_motion_s2-9400`"
@@ -69,7 +72,9 @@ ROWS = [
     ("expert", "expert", "— (simulator state)", "—", "expert"),
     ("ltm-h_student", "LTM-H", "student, 2 U-Net calls (timesteps 750, 250), prev motion from core flow", H1,
      "ltm-h model=student steps=2 steps-offset=250 prev-flow=core k=10"),
-    ("ltm-h_motion", "LTM-H, fast System 2", M39, H1R7, "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-h_motion", "LTM-H, fast System 2", M40, H1R7, "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-h_motion_s2-12400", "LTM-H, System 2 of session 39", M39, H1R7,
+     "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-h_motion_s2-9400", "LTM-H, System 2 of sessions 13–38", M13, H1R7,
      "ltm-h model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-h_motion_radius4", "LTM-H, fast System 2, grasp radius 4 cm", M13_AS, H1R,
@@ -79,6 +84,8 @@ ROWS = [
     ("ltm-s_student", "LTM-S", "student, as `ltm-h_student`", S1_PREV,
      "ltm-s model=student steps=2 steps-offset=250 prev-flow=core k=10"),
     ("ltm-s_motion", "LTM-S, fast System 2", "motion, as `ltm-h_motion`", S1_SMALL,
+     "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
+    ("ltm-s_motion_s2-12400", "LTM-S, System 2 of session 39", M39_AS, S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
     ("ltm-s_motion_s2-9400", "LTM-S, System 2 of sessions 13–38", M13_AS, S1_SMALL,
      "ltm-s model=motion steps=1 steps-offset=999 prev-flow=core k=10"),
@@ -304,9 +311,13 @@ def summary(rows):
         return lambda ka, kb, n, p: (f"{what} = {100 * (ka - kb) / n:+.1f} points"
                                      + (", within chance" if p >= 0.05 else ""))
 
-    compare("ltm-s_motion", "ltm-s_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
+    compare("ltm-s_motion", "ltm-s_motion_s2-12400", "System 2 trained 10,600 iterations on the core's flow (session 40) "
+            "against 3,000 (session 39) (LTM-S)", gain("new − previous"))
+    compare("ltm-h_motion", "ltm-h_motion_s2-12400", "System 2 trained 10,600 iterations on the core's flow (session 40) "
+            "against 3,000 (session 39) (LTM-H)", gain("new − previous"))
+    compare("ltm-s_motion_s2-12400", "ltm-s_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
             "against the one of sessions 13–38 (LTM-S)", gain("new − previous"))
-    compare("ltm-h_motion", "ltm-h_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
+    compare("ltm-h_motion_s2-12400", "ltm-h_motion_s2-9400", "System 2 trained on the core's flow as previous motion (session 39) "
             "against the one of sessions 13–38 (LTM-H)", gain("new − previous"))
     compare("ltm-s_motion_s2-9400", "ltm-h_motion_s2-9400", "LTM-S not below LTM-H with the System 2 of sessions 13–38",
             at_least)

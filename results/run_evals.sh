@@ -62,9 +62,11 @@ declare -A E=(
   [grid/ltm-h_oracle]="--policy ltm-h --model oracle --prev-flow zero $ALL --seeds 100..125"
   [grid/ltm-h_student]="--policy ltm-h --model student $ALL --seeds 100..125"
   [grid/ltm-h_motion]="--policy ltm-h --model motion $ALL --seeds 100..125"
-  # grid/ltm-{h,s}_motion_s2-9400 are grid/ltm-{h,s}_motion with the fast System 2 of sessions 13-38 (9,400 iterations on
-  # the exact previous motion: `git show e345e26:models/trained/system2_motion64.onnx`); every other *_motion* row
-  # below that is not rerun since session 39 (radius4, no-release, vit-*) ran with it too (their logs' headers name its sha)
+  # grid/ltm-{h,s}_motion_s2-12400 are grid/ltm-{h,s}_motion with session 39's fast System 2 (12,400 iterations, the
+  # first on the core's flow as previous motion: `git show 9df599e:models/trained/system2_motion64.onnx`), and
+  # grid/ltm-{h,s}_motion_s2-9400 with the one of sessions 13-38 (9,400 iterations on the exact previous motion:
+  # `git show e345e26:models/trained/system2_motion64.onnx`); every other *_motion* row below that is not rerun since
+  # session 39 (radius4, no-release, vit-*) ran with 9,400 too (their logs' headers name its sha)
   # grid/ltm-h_{motion,oracle}_no-release are the same two LTM-H rows from before the release rule (session 32),
   # grid/ltm-h_{motion,oracle}_radius4 from before the grasp radius went from 4 to 7 cm (session 33; seeds 105-124
   # of the 7 tasks without a free body carried over from them, seeds 100-104 replayed: the same 105 episodes; the
