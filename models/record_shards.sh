@@ -4,7 +4,7 @@
 # raw episodes at a time, and a running `train_motion.py` picks each new shard up by itself.
 #
 #   bash models/record_shards.sh [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] \
-#        [--prev-core] FIRST_SEED END_SEED [CHUNK] [OUT]
+#        [--prev-core] [--policy ltm-s|ltm-h] FIRST_SEED END_SEED [CHUNK] [OUT]
 #   bash models/record_shards.sh 200 340            # 140 seeds x 36 = 5,040 episodes, ~9 min of one core
 #   bash models/record_shards.sh --system1 600 740  # the ViT-T's shards (every 2nd step), data/s1/train
 #
@@ -13,6 +13,8 @@
 # --also-grip-change DIR packs those pairs into DIR as well as every pair into OUT.
 # --prev-core stores the core's flow as System 2's previous motion, as the controller measures it
 # (`shard_data.py --prev-source core`), instead of the simulator's exact motion.
+# --policy ltm-s|ltm-h records a DAgger round for System 2: that policy acts with the shipped fast System 2
+# (`--model motion`) and the expert labels every visited state with its motion (`host sim record --policy`).
 #
 # Never record the validation seeds 50-53 or the grid seeds 100-124 into a training root.
 set -euo pipefail
@@ -26,10 +28,13 @@ while [ $# -gt 0 ]; do
     --grip-change-only) pack+=(--grip-change-only); shift ;;
     --also-grip-change) also=$2; shift 2 ;;
     --prev-core) prev=(--prev-source core); shift ;;
+    --policy)
+      case "${2:-}" in ltm-s|ltm-h) ;; *) echo "--policy must be ltm-s or ltm-h, got '${2:-}'" >&2; exit 2 ;; esac
+      record+=(--policy "$2" --model motion); shift 2 ;;
     *) break ;;
   esac
 done
-[ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] [--prev-core] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
+[ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] [--prev-core] [--policy ltm-s|ltm-h] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
 first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}
 host="$here/../target/release/host"
 mkdir -p "$here/data"
