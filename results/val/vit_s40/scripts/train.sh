@@ -6,8 +6,9 @@
 # The solved press, push, door-close and faucet episodes of seeds below 1396 (those teachers before this session's
 # fix) whose last labels point against the press (or rise) are left out, as are the old pick teacher's never-closing ones.
 # NOPRESS=1 keeps those press episodes (the control of session 37's runs/vit_s37c).
-# WB (default WA) weighs rounds 82 on, the first played with session 39's fast System 2 (the core-flow one).
-# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB LR SEEN MINR MAXR (rounds 40-51 were deleted for disk space)
+# WB (default WA) weighs rounds 82 on, the first played with session 39's fast System 2 (the core-flow one);
+# WC (default WB) rounds 87 on, played with session 40's (20,000 iterations).
+# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC LR SEEN MINR MAXR (rounds 40-51 were deleted for disk space)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 shards=data/s1/train
@@ -17,6 +18,7 @@ for ((r = ${MINR:-52}; r <= ${MAXR:-84}; r++)); do
   (( r >= 70 )) && w=${WN:-4}
   (( r >= 76 )) && w=${WA:-8}
   (( r >= 82 )) && w=${WB:-${WA:-8}}
+  (( r >= 87 )) && w=${WC:-${WB:-${WA:-8}}}
   shards+=",data/s1/dagger$r:$w"
 done
 press=(--drop-pressed-back button-top,button-front,drawer-close,push,door-close,faucet-turn --pressed-back-before-seed 1396)
