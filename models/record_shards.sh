@@ -14,12 +14,13 @@
 # --prev-core stores the core's flow as System 2's previous motion, as the controller measures it
 # (`shard_data.py --prev-source core`), instead of the simulator's exact motion.
 # --policy ltm-s|ltm-h records a DAgger round for System 2: that policy acts with the shipped fast System 2
-# (`--model motion`) and the expert labels every visited state with its motion (`host sim record --policy`).
+# (`--model motion`) and the expert labels every visited state with its motion (`host sim record --policy`); OUT
+# defaults to data/shards/dagger, a root of its own (the ViT-T's rounds: dagger_round.sh).
 #
 # Never record the validation seeds 50-53 or the grid seeds 100-124 into a training root.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-record=() pack=() prev=() default_out=$here/data/shards/train also=""
+record=() pack=() prev=() default_out=$here/data/shards/train also="" policy=""
 while [ $# -gt 0 ]; do
   case "$1" in
     # System 1 sees x_(i+j) at every step of the window: frames every 2 steps, every frame kept
@@ -30,11 +31,15 @@ while [ $# -gt 0 ]; do
     --prev-core) prev=(--prev-source core); shift ;;
     --policy)
       case "${2:-}" in ltm-s|ltm-h) ;; *) echo "--policy must be ltm-s or ltm-h, got '${2:-}'" >&2; exit 2 ;; esac
-      record+=(--policy "$2" --model motion); shift 2 ;;
+      policy=$2 record+=(--policy "$2" --model motion); shift 2 ;;
     *) break ;;
   esac
 done
 [ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] [--prev-core] [--policy ltm-s|ltm-h] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
+if [ -n "$policy" ]; then
+  [[ " ${pack[*]} " == *" --system1 "* ]] && { echo "--policy records System 2's DAgger shards; the ViT-T's rounds are dagger_round.sh's" >&2; exit 2; }
+  default_out=$here/data/shards/dagger
+fi
 first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}
 host="$here/../target/release/host"
 mkdir -p "$here/data"

@@ -13,7 +13,7 @@
 # and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it runs.
 # Left out: the old pick teacher's never-closing pick episodes below seed 1300 and, unless NOPRESS=1, the solved
 # press, push, door-close and faucet episodes below seed 1396 whose last labels point against the press.
-# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC LR SEEN MINR MAXR
+# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC LR SEEN MINR MAXR (their defaults are session 37's: give them all)
 set -euo pipefail
 cd "$(dirname "$0")"
 shards=data/s1/train

@@ -59,7 +59,7 @@ S1_SMALL_S34 = ("narrower ViT-T of session 34 (width 128, 4 layers; session 33's
 S1_SMALL_S30 = ("narrower ViT-T of session 30 (width 128, 4 layers; session 28's + DAgger rounds 28–31 of its "
                 "own)")
 S1_NOMOTION = "ViT-T trained with zero motion (`vit-no-motion`, session 20)"
-M40 = ("motion of session 40 (9,400 + 10,600 iterations on the core's flow as previous motion, `runs/motion_s39b`), 1 U-Net "
+M40 = ("motion of session 40 (9,400 + 10,600 iterations on the core's flow as previous motion, `runs/motion_s39b` at 20,000), 1 U-Net "
        "call (timestep 999), prev motion from core flow")
 M39 = ("motion of session 39 (9,400 + 3,000 iterations on the core's flow as previous motion), 1 U-Net call "
        "(timestep 999), prev motion from core flow")
