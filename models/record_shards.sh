@@ -20,11 +20,11 @@
 # Never record the validation seeds 50-53 or the grid seeds 100-124 into a training root.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-record=() pack=() prev=() default_out=$here/data/shards/train also="" policy=""
+record=() pack=() prev=() default_out=$here/data/shards/train also="" policy="" system1=""
 while [ $# -gt 0 ]; do
   case "$1" in
     # System 1 sees x_(i+j) at every step of the window: frames every 2 steps, every frame kept
-    --system1) record+=(--frame-stride 2) pack+=(--system1) default_out=$here/data/s1/train; shift ;;
+    --system1) system1=1 record+=(--frame-stride 2) pack+=(--system1) default_out=$here/data/s1/train; shift ;;
     --tasks) record+=(--tasks "$2"); shift 2 ;;
     --grip-change-only) pack+=(--grip-change-only); shift ;;
     --also-grip-change) also=$2; shift 2 ;;
@@ -37,7 +37,7 @@ while [ $# -gt 0 ]; do
 done
 [ $# -ge 2 ] || { echo "usage: $0 [--system1] [--tasks LIST] [--grip-change-only] [--also-grip-change DIR] [--prev-core] [--policy ltm-s|ltm-h] FIRST_SEED END_SEED [CHUNK] [OUT]" >&2; exit 2; }
 if [ -n "$policy" ]; then
-  [[ " ${pack[*]} " == *" --system1 "* ]] && { echo "--policy records System 2's DAgger shards; the ViT-T's rounds are dagger_round.sh's" >&2; exit 2; }
+  [ -z "$system1" ] || { echo "--policy records System 2's DAgger shards; the ViT-T's rounds are dagger_round.sh's" >&2; exit 2; }
   default_out=$here/data/shards/dagger
 fi
 first=$1 end=$2 chunk=${3:-30} out=${4:-$default_out}

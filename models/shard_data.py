@@ -79,26 +79,30 @@ def grip_change_frames(meta, actions):
     return {t for t, s in enumerate(meta["frame_steps"]) if ((changes >= s) & (changes < s + k_steps)).any()}
 
 
-def core_prev(rgb, k, host):
-    """The core's previous motion y(t, t-k) of every frame t >= k of one episode (`rgb` [T, H, W, 3]),
+def core_prev(rgb, k, host, frames):
+    """The core's previous motion y(t, t-k) at the given frames t of one episode (`rgb` [T, H, W, 3]),
     in model space [-1, 1] as the controller feeds it to System 2: `host flow --pairs` with the
     controller's preset on (x_t, x_(t-k)), pixels / (MOTION_RANGE * side), clamped. Frames before k
-    get zero (the first forecast has no previous motion)."""
-    t_max, side = rgb.shape[0], rgb.shape[1]
-    out = np.zeros((t_max, 2, side, side), np.float32)
-    if t_max <= k:
+    get zero (the first forecast has no previous motion). Only the frames asked for are measured: a
+    shard keeps a subset of an episode's frames (with --grip-change-only, a few)."""
+    frames = np.asarray(frames, np.int64)
+    side = rgb.shape[1]
+    out = np.zeros((len(frames), 2, side, side), np.float32)
+    late = np.flatnonzero(frames >= k)
+    if not len(late):
         return out
+    t = frames[late]
     with tempfile.TemporaryDirectory(prefix="core_prev_") as tmp:
         pairs, flows = pathlib.Path(tmp) / "pairs.npy", pathlib.Path(tmp) / "flows.npy"
-        np.save(pairs, np.stack([rgb[k:], rgb[:-k]], 1))
+        np.save(pairs, np.stack([rgb[t], rgb[t - k]], 1))
         r = subprocess.run([str(host), "flow", "--pairs", str(pairs), "--save", str(flows), "--preset", "fast"],
                            capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"host flow failed ({r.returncode}): {r.stderr.strip()[-400:]}")
         px = np.load(flows)
-    if px.shape != (t_max - k, 2, side, side):
-        raise RuntimeError(f"host flow wrote {px.shape}, expected {(t_max - k, 2, side, side)}")
-    out[k:] = np.clip(px / (C.MOTION_RANGE * side), -1.0, 1.0)
+    if px.shape != (len(t), 2, side, side):
+        raise RuntimeError(f"host flow wrote {px.shape}, expected {(len(t), 2, side, side)}")
+    out[late] = np.clip(px / (C.MOTION_RANGE * side), -1.0, 1.0)
     return np.nan_to_num(out, nan=0.0)
 
 
@@ -118,7 +122,6 @@ def episode_pairs(d, k_frames_expected=None, grip_change_only=False, prev_host=N
     seg = np.load(d / "seg.npy", mmap_mode="r")
     side = rgb.shape[1]
     tgt = (flow - 0.5) * 2
-    prv = core_prev(rgb, k, prev_host) if prev_host is not None else (prev - 0.5) * 2
     mag = np.sqrt(((tgt * C.MOTION_RANGE * side) ** 2).sum(1)).mean((1, 2))
     t_max = rgb.shape[0]
     keep = [t for t in range(t_max) if mag[t] >= ltm_data.ZERO_MOTION_PX or t + k >= t_max - 1]
@@ -126,10 +129,14 @@ def episode_pairs(d, k_frames_expected=None, grip_change_only=False, prev_host=N
         labels = d / ("expert_actions.npy" if meta.get("relabelled_from") else "actions.npy")
         changing = grip_change_frames(meta, np.load(labels))
         keep = [t for t in keep if t in changing]
-    prv[:k] = 0.0
+    if prev_host is not None:
+        prv = core_prev(rgb, k, prev_host, keep)
+    else:
+        prv = (prev[keep] - 0.5) * 2
+        prv[np.asarray(keep, np.int64) < k] = 0.0
     ids = [i for i, n in enumerate(meta["body_names"]) if n in ltm_data.GRIPPER_BODIES]
     grip = np.isin(seg[keep], ids).astype(np.uint8)
-    return rgb[keep], tgt[keep].astype(np.float16), prv[keep].astype(np.float16), grip, meta
+    return rgb[keep], tgt[keep].astype(np.float16), prv.astype(np.float16), grip, meta
 
 
 def pack_system2(group, grip_change_only=False, prev_host=None):

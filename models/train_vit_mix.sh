@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The ViT-T's training mix of sessions 37-40 (issue 20), tracked: the per-session copies it replaces are in
-# results/val*/vit_s3*/scripts and results/val/vit_s40/scripts (session 37 wrote it as models/data/s37/train.sh).
+# The ViT-T's training mix of sessions 37-40 (issue 20), tracked. Session 37 wrote it as the machine-local
+# models/data/s37/train.sh; results/val/vit_s37/scripts/train.sh is that session's copy, kept as the record of
+# what it ran (with MAXR <= 81 it builds the same command as this one). Call this one from now on.
 #
 #   [ENV...] bash models/train_vit_mix.sh
 #   NOPRESS=1 W=4 WM=6 WF=6 WN=8 WA=6 WB=8 WC=16 MINR=62 MAXR=92 RESUME=runs/vit_s40/iter86000.pt OUT=runs/vit_s40b \
