@@ -10,11 +10,12 @@
 # Roots (paths from models/): the expert shards data/s1/train (x1) and the DAgger rounds data/s1/daggerMINR..MAXR,
 # each weighted by its age: W for the oldest, WM for rounds 44, 48 and the even rounds from 52 (fast System 2),
 # WF from 65, WN for the pick rounds 70-75, WA for the all-task rounds 76-81 (fixed teachers), WB from 82 (session
-# 39's fast System 2, the first on the core's flow), WC from 87 (session 40's). A missing round holds no shards
+# 39's fast System 2, the first on the core's flow), WC from 87 (session 40's), and WO (if given) for the rounds from 82
+# played with oracle motion (their data/dagger_rN/.motion says so; session 41). A missing round holds no shards
 # and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it runs.
 # Left out: the old pick teacher's never-closing pick episodes below seed 1300 and, unless NOPRESS=1, the solved
 # press, push, door-close and faucet episodes below seed 1396 whose last labels point against the press.
-# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC LR SEEN MINR MAXR (their defaults are session 37's: give them all)
+# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC WO LR SEEN MINR MAXR (their defaults are session 37's: give them all)
 set -euo pipefail
 cd "$(dirname "$0")"
 shards=data/s1/train
@@ -25,6 +26,7 @@ for ((r = ${MINR:-52}; r <= ${MAXR:-84}; r++)); do
   (( r >= 76 )) && w=${WA:-8}
   (( r >= 82 )) && w=${WB:-${WA:-8}}
   (( r >= 87 )) && w=${WC:-${WB:-${WA:-8}}}
+  [ -n "${WO:-}" ] && (( r >= 82 )) && [ "$(cat "data/dagger_r$r/.motion" 2>/dev/null)" = oracle ] && w=$WO
   shards+=",data/s1/dagger$r:$w"
 done
 press=(--drop-pressed-back button-top,button-front,drawer-close,push,door-close,faucet-turn --pressed-back-before-seed 1396)
