@@ -3,6 +3,7 @@ import json
 import math
 import mmap
 import pathlib
+import sys
 
 import numpy as np
 import torch
@@ -76,13 +77,25 @@ def ema_weights(ck):
 
 
 def save_checkpoint(out, ck, log):
-    """Writes out/ckpt.pt atomically (a crash never leaves a half-written checkpoint) and
-    out/log.json."""
+    """Writes out/ckpt.pt and out/log.json, each atomically: a crash never leaves a half-written one.
+
+    A write that fails (a full disk, say) keeps that file's previous version whole, removes the partial
+    file, says so on stderr and returns False: the run goes on, and the next checkpoint tries again (the
+    checkpoint holds its own log, so a resume loses nothing). Session 41's full disk ended a ViT-T run
+    at a checkpoint. True when both were written."""
     out = pathlib.Path(out)
-    tmp = out / "ckpt.pt.partial"
-    torch.save(ck, tmp)
-    tmp.replace(out / "ckpt.pt")
-    (out / "log.json").write_text(json.dumps(log, indent=1))
+    for name, write in (("ckpt.pt", lambda f: torch.save(ck, f)),
+                        ("log.json", lambda f: f.write_text(json.dumps(log, indent=1)))):
+        tmp = out / f"{name}.partial"
+        try:
+            write(tmp)
+            tmp.replace(out / name)
+        except OSError as e:
+            tmp.unlink(missing_ok=True)
+            print(f"checkpoint not written: {out / name}: {e}; the previous one is kept", file=sys.stderr,
+                  flush=True)
+            return False
+    return True
 
 
 class Dist:
