@@ -11,7 +11,8 @@
 # each weighted by its age: W for the oldest, WM for rounds 44, 48 and the even rounds from 52 (fast System 2),
 # WF from 65, WN for the pick rounds 70-75, WA for the all-task rounds 76-81 (fixed teachers), WB from 82 (session
 # 39's fast System 2, the first on the core's flow), WC from 87 (session 40's), and WO (if given) for the rounds from 82
-# played with oracle motion (their data/dagger_rN/.motion says so; session 41). A missing round holds no shards
+# played with oracle motion (their data/dagger_rN/.motion says so, read when this starts: start a round before the run
+# for WO to reach it; session 41). A missing round holds no shards
 # and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it runs.
 # Left out: the old pick teacher's never-closing pick episodes below seed 1300 and, unless NOPRESS=1, the solved
 # press, push, door-close and faucet episodes below seed 1396 whose last labels point against the press.
