@@ -220,10 +220,17 @@ def fine_weighted_huber(pred, target, act, huber, fine_weight):
     return (w * per).sum() / w.sum()
 
 
-def distil_loss(raw, teacher_raw, act, huber, fine_weight=1.0):
+def distil_loss(raw, teacher_raw, act, huber, fine_weight=1.0, fine_only=False):
     """Translation Huber and grip BCE of pre-activations `raw` [n, 4] against a teacher's
     pre-activations [n, 4] on the same inputs (its translation after the tanh, its grip probability);
-    the near-target pairs of the labels `act` weigh `fine_weight`, as in `losses`."""
+    the near-target pairs of the labels `act` weigh `fine_weight`, as in `losses`. `fine_only`: only
+    those pairs (true translation shorter than `FINE_BELOW`) count, and a batch without one adds 0."""
+    if fine_only:
+        fine = act[:, :3].norm(dim=1) < FINE_BELOW
+        if not bool(fine.any()):
+            zero = raw.sum() * 0.0
+            return zero, zero
+        raw, teacher_raw, act = raw[fine], teacher_raw[fine], act[fine]
     trans = fine_weighted_huber(torch.tanh(raw[:, :3]), torch.tanh(teacher_raw[:, :3]), act, huber, fine_weight)
     grip = torch.nn.functional.binary_cross_entropy_with_logits(raw[:, 3], torch.sigmoid(teacher_raw[:, 3]))
     return trans, grip
@@ -343,6 +350,9 @@ def main():
     ap.add_argument("--distil", default=None,
                     help="a train_vit.py checkpoint whose outputs on the same inputs are a second target")
     ap.add_argument("--distil-weight", type=float, default=1.0, help="weight of the --distil loss against the labels'")
+    ap.add_argument("--distil-fine-only", action="store_true",
+                    help="the --distil loss only on the pairs whose true translation is shorter than FINE_BELOW "
+                         "(near a target), the labels alone elsewhere")
     a = ap.parse_args()
     if not 0.0 <= a.seen_prob <= 1.0:
         raise SystemExit(f"--seen-prob must be in [0, 1], got {a.seen_prob}")
@@ -429,7 +439,7 @@ def main():
         if teacher is not None:
             with torch.no_grad(), bf16():
                 t_raw = teacher.raw(obs).float()
-            d_trans, d_grip = distil_loss(raw, t_raw, act, a.huber, a.fine_weight)
+            d_trans, d_grip = distil_loss(raw, t_raw, act, a.huber, a.fine_weight, a.distil_fine_only)
             d = d_trans + a.grip_weight * d_grip
             loss = loss + a.distil_weight * d
         opt.zero_grad(set_to_none=True)

@@ -17,7 +17,7 @@
 # and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it runs.
 # Left out: the old pick teacher's never-closing pick episodes below seed 1300 and, unless NOPRESS=1, the solved
 # press, push, door-close and faucet episodes below seed 1396 whose last labels point against the press.
-# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC WO LR SEEN MINR MAXR DW DT (their defaults are session 37's: give them all)
+# env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC WO LR SEEN MINR MAXR DW DT DFINE (their defaults are session 37's: give them all)
 set -euo pipefail
 cd "$(dirname "$0")"
 shards=data/s1/train
@@ -36,6 +36,7 @@ press=(--drop-pressed-back button-top,button-front,drawer-close,push,door-close,
 # DW: weight of the distillation (default 1, as sessions 28-41 ran); DW=0 drops the teacher. DT: the teacher (default
 # session 26's wide ViT-T, as sessions 28-41 ran)
 distil=(--distil "${DT:-resume/system1_vit_p8d6_s26.resume.pt}" --distil-weight "${DW:-1}")
+[ -n "${DFINE:-}" ] && distil+=(--distil-fine-only)  # DFINE=1: the teacher only near targets (session 42)
 [ "${DW:-1}" = 0 ] && distil=()
 exec .venv/bin/python train_vit.py --shards "$shards" --relabelled-j0 --drop-never-closed pick-blue,pick-red,pick-place-bowl,pick-place-tray --drop-before-seed 1300 \
   "${press[@]}" \
