@@ -211,12 +211,18 @@ class FramePool:
 FINE_BELOW = 0.5
 
 
+def near_target(act):
+    """The pairs [n] whose true translation (`act` [n, 4]) is shorter than `FINE_BELOW`: the hand near
+    a target, where the expert slows down."""
+    return act[:, :3].norm(dim=1) < FINE_BELOW
+
+
 def fine_weighted_huber(pred, target, act, huber, fine_weight):
     """Huber loss of translations `pred` against `target` [n, 3], averaged per pair, the pairs whose
     true translation (`act` [n, 4]) is shorter than `FINE_BELOW` (the hand near a target, where the
     expert slows down) weighing `fine_weight` times the others."""
     per = torch.nn.functional.huber_loss(pred, target, delta=huber, reduction="none").mean(1)
-    w = torch.where(act[:, :3].norm(dim=1) < FINE_BELOW, fine_weight, 1.0)
+    w = torch.where(near_target(act), fine_weight, 1.0)
     return (w * per).sum() / w.sum()
 
 
@@ -226,7 +232,7 @@ def distil_loss(raw, teacher_raw, act, huber, fine_weight=1.0, fine_only=False):
     the near-target pairs of the labels `act` weigh `fine_weight`, as in `losses`. `fine_only`: only
     those pairs (true translation shorter than `FINE_BELOW`) count, and a batch without one adds 0."""
     if fine_only:
-        fine = act[:, :3].norm(dim=1) < FINE_BELOW
+        fine = near_target(act)
         if not bool(fine.any()):
             zero = raw.sum() * 0.0
             return zero, zero
@@ -285,7 +291,7 @@ def action_metrics(out, act):
     translation is shorter than `FINE_BELOW`, the translation MSE and mean predicted / true length
     (a model that cannot tell it is near its target overshoots there: ratio > 1)."""
     p, t = out[:, :3], act[:, :3]
-    fine = t.norm(dim=1) < FINE_BELOW
+    fine = near_target(act)
     pf, tf = p[fine], t[fine]
     return {"val_trans_mse": float(((p - t) ** 2).mean()), "val_angle_median_deg": median_angle(p, t),
             "val_grip_acc": float(((out[:, 3] > 0) == (act[:, 3] > 0)).float().mean()),

@@ -12,9 +12,10 @@
 # WF from 65, WN for the pick rounds 70-75, WA for the all-task rounds 76-81 (fixed teachers), WB from 82 (session
 # 39's fast System 2, the first on the core's flow), WC from 87 (session 40's), and WO (if given) for the rounds from 82
 # played with oracle motion (their data/dagger_rN/.motion says so, read when this starts: start a round before the run
-# for WO to reach it; session 41). DW is the weight of the distillation from session 26's wide ViT-T (1 unless given;
-# DW=0 trains on the labels alone, session 42), DT the teacher's checkpoint. A missing round holds no shards
-# and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it runs.
+# for WO to reach it; session 41). The distillation (session 42): DW its weight (1 unless given; DW=0 trains on the
+# labels alone), DT its teacher (session 26's wide ViT-T unless given), DFINE=1 only near targets. A missing round
+# holds no shards and adds nothing, and train_vit.py's rescan every 250 iterations picks up a round packed while it
+# runs.
 # Left out: the old pick teacher's never-closing pick episodes below seed 1300 and, unless NOPRESS=1, the solved
 # press, push, door-close and faucet episodes below seed 1396 whose last labels point against the press.
 # env: NOPRESS OUT RESUME ITERS COOL W WM WF WN WA WB WC WO LR SEEN MINR MAXR DW DT DFINE (their defaults are session 37's: give them all)
@@ -33,10 +34,8 @@ for ((r = ${MINR:-52}; r <= ${MAXR:-84}; r++)); do
 done
 press=(--drop-pressed-back button-top,button-front,drawer-close,push,door-close,faucet-turn --pressed-back-before-seed 1396)
 [ -n "${NOPRESS:-}" ] && press=()
-# DW: weight of the distillation (default 1, as sessions 28-41 ran); DW=0 drops the teacher. DT: the teacher (default
-# session 26's wide ViT-T, as sessions 28-41 ran)
 distil=(--distil "${DT:-resume/system1_vit_p8d6_s26.resume.pt}" --distil-weight "${DW:-1}")
-[ -n "${DFINE:-}" ] && distil+=(--distil-fine-only)  # DFINE=1: the teacher only near targets (session 42)
+[ -n "${DFINE:-}" ] && distil+=(--distil-fine-only)
 [ "${DW:-1}" = 0 ] && distil=()
 exec .venv/bin/python train_vit.py --shards "$shards" --relabelled-j0 --drop-never-closed pick-blue,pick-red,pick-place-bowl,pick-place-tray --drop-before-seed 1300 \
   "${press[@]}" \
